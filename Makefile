@@ -1,0 +1,48 @@
+# Two commands set everything up on a fresh machine: `make run` and `make test`.
+PYTHON ?= python3
+VENV ?= .venv
+# A CPU build of torch that this machine has on disk; override elsewhere, e.g.
+#   make test TORCH_SPEC="torch==2.13.0 --index-url https://download.pytorch.org/whl/cpu"
+TORCH_SPEC ?= torch==2.13.0
+MUJOCO_GL ?= egl
+export MUJOCO_GL
+PY := $(VENV)/bin/python
+STAMP := $(VENV)/.installed
+
+.PHONY: run test test-fast bench system-deps clean
+
+# Debian GL libraries for headless MuJoCo rendering (EGL via Mesa, OSMesa as fallback).
+# Installed only when missing and only where we are root with apt-get.
+system-deps:
+	@if ! ldconfig -p | grep -q libEGL_mesa || ! ldconfig -p | grep -q libOSMesa; then \
+	  if [ "$$(id -u)" = 0 ] && command -v apt-get >/dev/null; then \
+	    echo "installing GL libraries for headless rendering"; \
+	    (apt-get update -qq && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq \
+	      libegl1 libegl-mesa0 libgl1-mesa-dri libosmesa6 >/dev/null) \
+	      || echo "warning: GL libraries not installed; rendering tests will be skipped"; \
+	  else echo "warning: no root/apt-get: install libegl1 libegl-mesa0 libgl1-mesa-dri libosmesa6 for rendering"; fi; \
+	fi
+
+$(STAMP): pyproject.toml
+	$(MAKE) system-deps
+	test -x $(PY) || $(PYTHON) -m venv $(VENV)
+	$(PY) -m pip install -q --upgrade pip
+	$(PY) -m pip install -q $(TORCH_SPEC)
+	$(PY) -m pip install -q -e ".[dev]"
+	touch $(STAMP)
+
+test: $(STAMP)
+	OMP_NUM_THREADS=1 $(PY) -m pytest -q -ra tests
+
+test-fast: $(STAMP)
+	OMP_NUM_THREADS=1 $(PY) -m pytest -q -ra -m "not learning" tests
+
+run: $(STAMP)
+	OMP_NUM_THREADS=1 $(PY) recipes/spiral_maze.py --walker point --method hacx --episodes 300 --out runs/make_run --plot
+
+bench: $(STAMP)
+	$(PY) benchmarks/env_step.py
+	$(PY) benchmarks/collector_throughput.py
+
+clean:
+	rm -rf $(VENV) *.egg-info

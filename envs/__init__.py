@@ -1,0 +1,1 @@
+"""hacx_envs: goal navigation domains in dm_control suite style."""

@@ -1,0 +1,86 @@
+"""What a goal-conditioned hierarchy needs to know about a task (numpy only, no torch).
+
+Every ``hacx_envs`` task exposes ``task.hierarchy_spec``, a :class:`HierarchySpec`.
+Users who bring their own dm_control or Gym goal task build one by hand and hand it
+to ``hacx_torchrl.GoalEnv``.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from typing import Callable
+
+import numpy as np
+
+__all__ = ["GoalSpace", "HierarchySpec"]
+
+
+@dataclasses.dataclass(frozen=True)
+class GoalSpace:
+    """A box of goals with a per-dimension success threshold.
+
+    A goal ``g`` counts as achieved by a projected state ``p`` iff
+    ``|g[j] - p[j]| <= threshold[j]`` for every dimension ``j`` (HAC's rule, ``<=``).
+    """
+
+    low: np.ndarray
+    high: np.ndarray
+    threshold: np.ndarray
+    names: tuple[str, ...] = ()
+
+    def __post_init__(self) -> None:
+        for field in ("low", "high", "threshold"):
+            object.__setattr__(self, field, np.asarray(getattr(self, field), dtype=np.float64).reshape(-1))
+        if not (self.low.shape == self.high.shape == self.threshold.shape):
+            raise ValueError(
+                f"GoalSpace: low, high and threshold must have one shape, got "
+                f"{self.low.shape}, {self.high.shape}, {self.threshold.shape}"
+            )
+        if np.any(self.low > self.high):
+            raise ValueError(f"GoalSpace: low must be <= high, got low={self.low}, high={self.high}")
+        if np.any(self.threshold <= 0):
+            raise ValueError(f"GoalSpace: threshold must be > 0, got {self.threshold}")
+
+    @property
+    def dim(self) -> int:
+        return int(self.low.shape[0])
+
+    def achieved(self, goal: np.ndarray, projected: np.ndarray) -> np.ndarray:
+        """Boolean array (broadcast over leading dims): is ``goal`` reached by ``projected``?"""
+        return np.all(np.abs(np.asarray(goal) - np.asarray(projected)) <= self.threshold, axis=-1)
+
+
+@dataclasses.dataclass(frozen=True)
+class HierarchySpec:
+    """Spaces and projections of a goal task, as HAC needs them.
+
+    Attributes:
+        state_dim: length of the state vector (ant: qpos + qvel = 29).
+        action_low, action_high: primitive action bounds.
+        end_goal: the task goal space (the paper's: torso (x, y)).
+        subgoal: the space lower levels receive goals in (ant: (x, y, z, vx, vy)).
+        project_end_goal: state (..., state_dim) -> end goal (..., end_goal.dim).
+        project_subgoal: state (..., state_dim) -> subgoal (..., subgoal.dim).
+        max_actions: the episode's time limit in primitive actions.
+    """
+
+    state_dim: int
+    action_low: np.ndarray
+    action_high: np.ndarray
+    end_goal: GoalSpace
+    subgoal: GoalSpace
+    project_end_goal: Callable[[np.ndarray], np.ndarray]
+    project_subgoal: Callable[[np.ndarray], np.ndarray]
+    max_actions: int
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "action_low", np.asarray(self.action_low, dtype=np.float64).reshape(-1))
+        object.__setattr__(self, "action_high", np.asarray(self.action_high, dtype=np.float64).reshape(-1))
+        if self.state_dim < 1:
+            raise ValueError(f"HierarchySpec: state_dim must be >= 1, got {self.state_dim}")
+        if self.max_actions < 1:
+            raise ValueError(f"HierarchySpec: max_actions must be >= 1, got {self.max_actions}")
+
+    @property
+    def action_dim(self) -> int:
+        return int(self.action_low.shape[0])
