@@ -1,0 +1,420 @@
+"""HAC's hierarchical episode loop as a TorchRL collector.
+
+The loop mirrors the reference ``Layer.train`` recursion (see
+``docs/hac_rules.md``): per-step state lives in numpy arrays and frozen numpy
+copies of the actors; TensorDicts are built once per batch.
+"""
+
+from __future__ import annotations
+
+from typing import Any, Iterator
+
+import numpy as np
+import torch
+from tensordict import TensorDict, TensorDictBase
+from torchrl.collectors import Collector
+from torchrl.envs.utils import ExplorationType
+
+from hacx_torchrl.goal_env import GoalEnv
+from hacx_torchrl.hierarchy import Hierarchy
+from hacx_torchrl.transition import TransitionType
+
+__all__ = ["HierarchicalCollector", "split_batch", "level_key"]
+
+_HA, _HG, _ST = (int(t) for t in TransitionType)
+
+
+def level_key(index: int) -> str:
+    """Key of level ``index``'s transitions in a collected batch: ``"level_<index>"``."""
+    return f"level_{index}"
+
+
+def split_batch(batch: TensorDictBase) -> list[TensorDictBase]:
+    """One TensorDict per worker: a single collector's batch, or a MultiSyncCollector stack."""
+    return [batch] if batch.batch_dims == 0 else list(batch.unbind(0))
+
+
+class _TransitionStore:
+    """Growable preallocated arrays for one level's transitions of the current batch."""
+
+    def __init__(self, obs_dim: int, goal_dim: int, action_dim: int, capacity: int = 1024) -> None:
+        self.dims = (obs_dim, goal_dim, action_dim)
+        self.n = 0
+        self._alloc(capacity)
+
+    def _alloc(self, capacity: int) -> None:
+        o, g, a = self.dims
+        old = getattr(self, "obs", None)
+        new = dict(
+            obs=np.empty((capacity, o)), goal=np.empty((capacity, g)), action=np.empty((capacity, a)),
+            next_obs=np.empty((capacity, o)), achieved=np.empty((capacity, g)), reward=np.empty(capacity),
+            no_bootstrap=np.empty(capacity, dtype=bool), ttype=np.empty(capacity, dtype=np.int64),
+            episode=np.empty(capacity, dtype=np.int64),
+        )
+        if old is not None:
+            for name, arr in new.items():
+                arr[: self.n] = getattr(self, name)[: self.n]
+        self.__dict__.update(new)
+        self.capacity = capacity
+
+    def add(self, obs, goal, action, next_obs, achieved, reward: float, no_bootstrap: bool, ttype: int, episode: int):
+        n = self.n
+        if n == self.capacity:
+            self._alloc(2 * self.capacity)
+        self.obs[n] = obs
+        self.goal[n] = goal
+        self.action[n] = action
+        self.next_obs[n] = next_obs
+        self.achieved[n] = achieved
+        self.reward[n] = reward
+        self.no_bootstrap[n] = no_bootstrap
+        self.ttype[n] = ttype
+        self.episode[n] = episode
+        self.n = n + 1
+
+    def add_block(self, obs, goal, action, next_obs, achieved, reward, no_bootstrap, ttype: int, episode: int):
+        m = len(obs)
+        while self.n + m > self.capacity:
+            self._alloc(2 * self.capacity)
+        s = slice(self.n, self.n + m)
+        self.obs[s], self.goal[s], self.action[s] = obs, goal, action
+        self.next_obs[s], self.achieved[s] = next_obs, achieved
+        self.reward[s], self.no_bootstrap[s] = reward, no_bootstrap
+        self.ttype[s], self.episode[s] = ttype, episode
+        self.n += m
+
+    def pop_tensordict(self, level: int) -> TensorDict:
+        n = self.n
+        f32 = lambda x: torch.from_numpy(np.ascontiguousarray(x[:n], dtype=np.float32))  # noqa: E731
+        goal = f32(self.goal)
+        td = TensorDict(
+            {
+                "observation": f32(self.obs),
+                "goal": goal,
+                "action": f32(self.action),
+                "level": torch.full((n,), level, dtype=torch.int64),
+                "transition_type": torch.from_numpy(self.ttype[:n].copy()),
+                "episode": torch.from_numpy(self.episode[:n].copy()),
+                "next": {
+                    "observation": f32(self.next_obs),
+                    "goal": goal.clone(),
+                    "achieved_goal": f32(self.achieved),
+                    "reward": f32(self.reward).unsqueeze(-1),
+                    "no_bootstrap": torch.from_numpy(self.no_bootstrap[:n].copy()).unsqueeze(-1),
+                },
+            },
+            batch_size=[n],
+        )
+        self.n = 0
+        return td
+
+
+class _Sequence:
+    """Scratch for one level's current sequence of <= H attempts (for hindsight goals)."""
+
+    def __init__(self, obs_dim: int, goal_dim: int, action_dim: int, capacity: int) -> None:
+        self.obs = np.empty((capacity, obs_dim))
+        self.action = np.empty((capacity, action_dim))
+        self.next_obs = np.empty((capacity, obs_dim))
+        self.achieved = np.empty((capacity, goal_dim))
+        self.n = 0
+
+    def add(self, obs, action, next_obs, achieved) -> None:
+        n = self.n
+        self.obs[n], self.action[n], self.next_obs[n], self.achieved[n] = obs, action, next_obs, achieved
+        self.n = n + 1
+
+
+class HierarchicalCollector(Collector):
+    """Runs whole hierarchical (HAC/HACx) episodes and yields tagged transitions per batch.
+
+    A subclass of torchrl's :class:`~torchrl.collectors.Collector` with the same
+    constructor, so ``MultiSyncCollector(collector_class=HierarchicalCollector, ...)``
+    and ``RayCollector(collector_class=...)`` run it. ``policy`` is a
+    :class:`~hacx_torchrl.Hierarchy`; the env is a :class:`~hacx_torchrl.GoalEnv`
+    (or a callable returning one).
+
+    Rules (HAC's reference code; ``docs/hac_rules.md``): each level gets at most H
+    attempts per goal and returns when its own or a higher goal is reached, the
+    episode's action limit is hit, or H attempts are spent; hindsight-action
+    transitions after every attempt; ``num_replay_goals`` hindsight goals per
+    sequence (one random index plus the last) relabelling every transition of the
+    sequence; subgoal testing with probability ``subgoal_test_prob``, a tested level
+    testing all the way down, and the penalty ``-H`` (no bootstrap) only when the
+    level below used all H attempts without reaching the subgoal; uniform random
+    actions with probability ``random_action_prob``, otherwise Gaussian noise.
+    HACx: with probability ``tau`` an episode's top level acts with pi_e.
+
+    Test mode (``exploration_type=ExplorationType.DETERMINISTIC``, or
+    :meth:`evaluate`): greedy everywhere, no transitions, the top level unlimited in
+    attempts up to the action limit.
+
+    A batch holds whole episodes, at least ``frames_per_batch`` primitive actions in
+    all (episodes are never cut). It is a TensorDict with ``batch_size=[]``:
+
+    - ``"level_<i>"``: level i's transitions, batch ``[N_i]``: ``"observation"``,
+      ``"goal"``, ``"action"``, ``"level"``, ``"transition_type"``
+      (:class:`~hacx_torchrl.TransitionType`), ``"episode"`` and ``"next"``:
+      ``"observation"``, ``"goal"``, ``"achieved_goal"`` (the next state projected
+      to level i's goal space), ``"reward"``, ``"no_bootstrap"``;
+    - ``"episodes"``: one row per episode: ``"success"``, ``"closest_distance"``,
+      ``"steps"``, ``"flips"``, ``"explore"`` (pi_e drove the top level), ``"episode"``;
+    - ``"visited"``: one row per state of each episode, the initial one included:
+      ``"achieved_goal"`` (end-goal projection) and ``"episode"``;
+    - ``("collector", "traj_ids")``: the episode id of every primitive action, so
+      torchrl's frame counts (``total_frames``) are primitive actions.
+
+    Under ``MultiSyncCollector`` batches are stacked per worker (sizes differ): use
+    :func:`split_batch`.
+
+    Examples:
+        >>> import hacx_envs
+        >>> from hacx_torchrl import GoalEnv, Hierarchy, HierarchicalCollector, preset
+        >>> env = GoalEnv(hacx_envs.load("point", "reacher", task_kwargs={"random": 0}))
+        >>> agent = Hierarchy(preset("hac", levels=2, horizon=5), env.hierarchy_spec)
+        >>> collector = HierarchicalCollector(env, agent, frames_per_batch=50, total_frames=100)
+        >>> batch = next(iter(collector))
+        >>> sorted(batch["level_0"].keys())[:3]
+        ['action', 'episode', 'goal']
+        >>> collector.shutdown()
+    """
+
+    def __init__(self, create_env_fn: Any, policy: Hierarchy | None = None, *, frames_per_batch: int, **kwargs) -> None:
+        if policy is not None and not isinstance(policy, Hierarchy):
+            raise TypeError(f"HierarchicalCollector: policy must be a hacx_torchrl.Hierarchy, got {type(policy).__name__}")
+        kwargs.setdefault("trust_policy", True)
+        kwargs.setdefault("auto_register_policy_transforms", False)
+        kwargs["use_buffers"] = False  # batch sizes vary: workers send fresh tensordicts
+        kwargs.pop("return_same_td", None)
+        super().__init__(create_env_fn, policy, frames_per_batch=frames_per_batch, **kwargs)
+        agent = self.policy
+        if not isinstance(agent, Hierarchy):
+            raise TypeError(f"HierarchicalCollector: policy must be a hacx_torchrl.Hierarchy, got {type(agent).__name__}")
+        env = self.env
+        while not isinstance(env, GoalEnv) and hasattr(env, "base_env"):
+            env = env.base_env
+        if not isinstance(env, GoalEnv):
+            raise TypeError(f"HierarchicalCollector: the env must be a hacx_torchrl.GoalEnv, got {type(self.env).__name__}")
+        self.agent, self.goal_env = agent, env
+        self._rng = np.random.default_rng()
+        self._episode = 0
+        self._setup_levels()
+        self.last_visited = np.zeros((0, env.hierarchy_spec.end_goal.dim))
+
+    # ----- configuration, precomputed once -----
+    def _setup_levels(self) -> None:
+        spec, cfg, levels = self.goal_env.hierarchy_spec, self.agent.config, self.agent.levels
+        self.k = k = len(levels)
+        mf = self.max_frames_per_traj
+        self.max_actions = int(mf) if mf is not None and 0 < mf < float("inf") else spec.max_actions
+        self.horizon = [lvl.horizon for lvl in levels]
+        self.low = [lvl.action_low.double().numpy() for lvl in levels]
+        self.high = [lvl.action_high.double().numpy() for lvl in levels]
+        self.noise_std = [lvl.noise * (h - lo) / 2 for lvl, lo, h in zip(levels, self.low, self.high)]
+        self.random_prob = [lvl.random_action_prob for lvl in levels]
+        self.threshold = [spec.end_goal.threshold if i == k - 1 else spec.subgoal.threshold for i in range(k)]
+        self.test_prob, self.tau, self.num_goals = cfg.subgoal_test_prob, cfg.tau, cfg.num_replay_goals
+        self.proj_end, self.proj_sub = spec.project_end_goal, spec.project_subgoal
+        obs_dim = spec.state_dim
+        self._stores = [_TransitionStore(obs_dim, lvl.goal_dim, lvl.action_dim) for lvl in levels]
+        self._seqs = [_Sequence(obs_dim, lvl.goal_dim, lvl.action_dim, lvl.horizon) for lvl in levels]
+
+    @property
+    def test_mode(self) -> bool:
+        return self.exploration_type in (ExplorationType.DETERMINISTIC, ExplorationType.MODE, ExplorationType.MEAN)
+
+    # ----- TorchRL collector API -----
+    def iterator(self) -> Iterator[TensorDictBase]:
+        while self._frames < self.total_frames:
+            self._iter += 1
+            batch = self.rollout()
+            self._frames += batch["collector", "traj_ids"].numel()
+            if self.post_collect_hook is not None:
+                self.post_collect_hook(batch)
+            yield batch
+
+    def rollout(self) -> TensorDictBase:
+        """Run whole episodes until at least ``frames_per_batch`` primitive actions."""
+        return self._collect(self.frames_per_batch, test=self.test_mode)
+
+    def evaluate(self, num_episodes: int) -> TensorDictBase:
+        """Run ``num_episodes`` greedy test episodes; return their ``"episodes"`` stats."""
+        if num_episodes < 1:
+            raise ValueError(f"evaluate: num_episodes must be >= 1, got {num_episodes}")
+        return self._collect(0, test=True, num_episodes=num_episodes)["episodes"]
+
+    def set_seed(self, seed: int, static_seed: bool = False) -> int:
+        out = super().set_seed(seed, static_seed=static_seed)
+        self._rng = np.random.default_rng(seed)
+        return out
+
+    def state_dict(self) -> dict:
+        sd = super().state_dict()
+        sd["rng_state"] = self._rng.bit_generator.state
+        sd["episode"] = self._episode
+        return sd
+
+    def load_state_dict(self, state_dict: dict, **kwargs) -> None:
+        state_dict = dict(state_dict)
+        rng_state = state_dict.pop("rng_state", None)
+        self._episode = int(state_dict.pop("episode", self._episode))
+        super().load_state_dict(state_dict, **kwargs)
+        if rng_state is not None:
+            self._rng.bit_generator.state = rng_state
+
+    # ----- the episode loop -----
+    def _collect(self, frames: int, test: bool, num_episodes: int | None = None) -> TensorDict:
+        self._actors, self._explorer = self.agent.numpy_actors()
+        episodes, visited, steps = [], [], 0
+        while (num_episodes is None and (steps < frames or not episodes)) or (
+            num_episodes is not None and len(episodes) < num_episodes
+        ):
+            stats, trace = self._run_episode(test)
+            episodes.append(stats)
+            visited.append(trace)
+            steps += stats["steps"]
+        visited_goals = np.concatenate([v[0] for v in visited])
+        visited_ep = torch.from_numpy(np.concatenate([v[1] for v in visited]))
+        self.last_visited = visited_goals
+        # one id per primitive action, so that torchrl's frame counts are actions
+        traj = torch.cat([torch.full((e["steps"],), e["episode"], dtype=torch.int64) for e in episodes])
+        out = {
+            "episodes": TensorDict(
+                {
+                    "success": torch.tensor([e["success"] for e in episodes]),
+                    "closest_distance": torch.tensor([e["closest_distance"] for e in episodes], dtype=torch.float32),
+                    "steps": torch.tensor([e["steps"] for e in episodes]),
+                    "flips": torch.tensor([e["flips"] for e in episodes]),
+                    "explore": torch.tensor([e["explore"] for e in episodes]),
+                    "episode": torch.tensor([e["episode"] for e in episodes]),
+                },
+                batch_size=[len(episodes)],
+            ),
+            "visited": TensorDict(
+                {"achieved_goal": torch.from_numpy(visited_goals.astype(np.float32)), "episode": visited_ep},
+                batch_size=[len(visited_ep)],
+            ),
+            "collector": TensorDict({"traj_ids": traj.clone()}, batch_size=[]),
+        }
+        if not test:
+            for i, store in enumerate(self._stores):
+                out[level_key(i)] = store.pop_tensordict(i)
+        return TensorDict(out, batch_size=[])
+
+    def _run_episode(self, test: bool) -> tuple[dict, tuple[np.ndarray, np.ndarray]]:
+        k = self.k
+        state, end_goal = self.goal_env.reset_numpy()
+        self._goals = [None] * k
+        self._goals[k - 1] = np.asarray(end_goal, dtype=np.float64)
+        self._status = [False] * k
+        self._max_level = -1
+        self._maxed = [False] * k
+        self._steps = 0
+        self._success = False
+        self._test = test
+        self._explore = (not test) and self._explorer is not None and self._rng.random() < self.tau
+        self._trace = np.empty((self.max_actions + 1, self._goals[k - 1].shape[0]))
+        self._trace[0] = self.proj_end(state)
+        self._closest = float(np.linalg.norm(self._trace[0] - self._goals[k - 1]))
+        self._run_level(k - 1, state, subgoal_test=False)
+        n = self._steps + 1
+        stats = dict(
+            success=self._success,
+            closest_distance=self._closest,
+            steps=self._steps,
+            flips=self.goal_env.flips,
+            explore=self._explore,
+            episode=self._episode,
+        )
+        trace = (self._trace[:n].copy(), np.full(n, self._episode, dtype=np.int64))
+        self._episode += 1
+        return stats, trace
+
+    def _act(self, i: int, state: np.ndarray, goal: np.ndarray, subgoal_test: bool) -> tuple[np.ndarray, bool]:
+        actor = self._explorer if (self._explore and i == self.k - 1) else self._actors[i]
+        if self._test or subgoal_test:
+            return actor(state, goal), subgoal_test
+        rng = self._rng
+        if rng.random() < self.random_prob[i]:
+            action = rng.uniform(self.low[i], self.high[i])
+        else:
+            action = actor(state, goal) + rng.normal(0.0, self.noise_std[i])
+            action = np.clip(action, self.low[i], self.high[i])
+        return action, bool(rng.random() < self.test_prob)
+
+    def _step(self, action: np.ndarray) -> np.ndarray:
+        state = self.goal_env.step_numpy(action)
+        self._steps += 1
+        k, goals, status = self.k, self._goals, self._status
+        pe = self.proj_end(state)
+        self._trace[self._steps] = pe
+        d = float(np.linalg.norm(pe - goals[k - 1]))
+        if d < self._closest:
+            self._closest = d
+        self._proj = [None] * k
+        self._max_level = -1
+        ps = self.proj_sub(state) if k > 1 else None
+        for j in range(k):
+            p = pe if j == k - 1 else ps
+            self._proj[j] = p
+            ok = bool((np.abs(goals[j] - p) <= self.threshold[j]).all())
+            status[j] = ok
+            if ok:
+                self._max_level = j
+        if status[k - 1]:
+            self._success = True
+        return state
+
+    def _run_level(self, i: int, state: np.ndarray, subgoal_test: bool) -> np.ndarray:
+        k, top, test = self.k, i == self.k - 1, self._test
+        self._maxed[i] = False
+        goal = self._goals[i]
+        seq = self._seqs[i]
+        seq.n = 0
+        store = self._stores[i]
+        H = self.horizon[i]
+        attempts = 0
+        while True:
+            action, next_test = self._act(i, state, goal, subgoal_test)
+            if i > 0:
+                self._goals[i - 1] = action
+                next_state = self._run_level(i - 1, state, next_test)
+            else:
+                next_state = self._step(action)
+            attempts += 1
+            if not test:
+                reached = self._status[i]
+                if i == 0 or self._status[i - 1]:
+                    hindsight = action
+                else:
+                    hindsight = self._proj[i - 1]  # the subgoal reached in hindsight
+                achieved = self._proj[i]
+                store.add(state, goal, hindsight, next_state, achieved, 0.0 if reached else -1.0, reached, _HA, self._episode)
+                if seq.n < seq.obs.shape[0]:
+                    seq.add(state, hindsight, next_state, achieved)
+                if i > 0 and next_test and self._maxed[i - 1]:
+                    store.add(state, goal, action, next_state, achieved, -float(H), True, _ST, self._episode)
+            state = next_state
+            out_of_attempts = attempts >= H and not (test and top)
+            if self._max_level >= i or self._steps >= self.max_actions or out_of_attempts:
+                if attempts >= H and not self._status[i]:
+                    self._maxed[i] = True
+                break
+        if not test:
+            self._hindsight_goals(i)
+        return state
+
+    def _hindsight_goals(self, i: int) -> None:
+        seq, n = self._seqs[i], self._seqs[i].n
+        ng = min(self.num_goals, n)
+        if ng == 0:
+            return
+        idx = np.sort(np.append(self._rng.integers(n, size=ng - 1), n - 1))
+        achieved = seq.achieved[:n]
+        for g in idx:
+            new_goal = achieved[g]
+            hit = (np.abs(achieved - new_goal) <= self.threshold[i]).all(-1)
+            self._stores[i].add_block(
+                seq.obs[:n], new_goal, seq.action[:n], seq.next_obs[:n], achieved,
+                np.where(hit, 0.0, -1.0), hit, _HG, self._episode,
+            )

@@ -1,0 +1,205 @@
+"""A k-level hierarchy built from a config: HAC, HACx, flat RND and CHAC are presets."""
+
+from __future__ import annotations
+
+import dataclasses
+from typing import Literal, Sequence
+
+import torch
+from tensordict import TensorDictBase
+from tensordict.nn import TensorDictModuleBase
+from torch import nn
+
+from hacx_envs.goal_spec import HierarchySpec
+from hacx_torchrl.level import Level
+
+__all__ = ["HierarchyConfig", "Hierarchy", "PRESETS", "preset"]
+
+ExplorationKind = Literal["none", "rnd", "curiosity"]
+_KINDS = ("none", "rnd", "curiosity")
+
+
+@dataclasses.dataclass
+class HierarchyConfig:
+    """Everything that shapes a hierarchy; the presets below are instances.
+
+    Attributes:
+        levels: number of levels k (>= 1).
+        horizon: H per level (an int for all levels, or one per level, bottom first).
+        noise: Gaussian action noise std as a fraction of each level's half-range,
+            per level or one for all. HAC: 0.2 everywhere. HACx only says "higher
+            variance at higher levels": its preset's growth is this project's choice.
+        random_action_prob: probability of a uniform random action in training (HAC: 0.3).
+        subgoal_test_prob: probability a proposed subgoal is tested (HAC: 0.3).
+        num_replay_goals: hindsight goals per sequence (HAC ant code: 2).
+        exploration: per level, ``"none"``, ``"rnd"`` (HACx: an exploration head pi_e on
+            that level, trained on the RND reward; only the top level may carry it) or
+            ``"curiosity"`` (CHAC: a forward model whose error is an intrinsic reward).
+        tau: probability that an episode's top level acts with pi_e (HACx: 0.6).
+        hidden: hidden layer sizes of every actor and critic (HAC: 3x64).
+        gamma: discount (HAC: 0.98).
+        q_bound: critic bound per level; ``None`` means H (HAC). A one-level agent
+            defaults to ``1 / (1 - gamma)``: HAC's ``-H`` bound makes no sense when the
+            single level runs the whole episode (see the reference notes, section F).
+        eta: CHAC's mixing weight of the extrinsic reward (0.5).
+    """
+
+    levels: int = 3
+    horizon: int | Sequence[int] = 10
+    noise: float | Sequence[float] = 0.2
+    random_action_prob: float = 0.3
+    subgoal_test_prob: float = 0.3
+    num_replay_goals: int = 2
+    exploration: ExplorationKind | Sequence[ExplorationKind] = "none"
+    tau: float = 0.6
+    hidden: Sequence[int] = (64, 64, 64)
+    gamma: float = 0.98
+    q_bound: float | Sequence[float] | None = None
+    eta: float = 0.5
+
+    def per_level(self, name: str) -> list:
+        value = getattr(self, name)
+        if isinstance(value, (str, int, float)) or value is None:
+            return [value] * self.levels
+        value = list(value)
+        if len(value) != self.levels:
+            raise ValueError(f"HierarchyConfig.{name}: expected one value or {self.levels} (one per level), got {value}")
+        return value
+
+    def validate(self) -> HierarchyConfig:
+        if not isinstance(self.levels, int) or self.levels < 1:
+            raise ValueError(f"HierarchyConfig.levels must be an int >= 1, got {self.levels!r}")
+        for h in self.per_level("horizon"):
+            if not isinstance(h, int) or h < 1:
+                raise ValueError(f"HierarchyConfig.horizon: H must be an int >= 1 per level, got {self.horizon!r}")
+        for kind in self.per_level("exploration"):
+            if kind not in _KINDS:
+                raise ValueError(f"HierarchyConfig.exploration: allowed values are {_KINDS}, got {kind!r}")
+        kinds = self.per_level("exploration")
+        if "rnd" in kinds[:-1]:
+            raise ValueError("HierarchyConfig.exploration: 'rnd' (pi_e) is supported on the top level only")
+        for name in ("random_action_prob", "subgoal_test_prob", "tau", "eta"):
+            v = getattr(self, name)
+            if not 0.0 <= v <= 1.0:
+                raise ValueError(f"HierarchyConfig.{name} must be in [0, 1], got {v}")
+        if any(n < 0 for n in self.per_level("noise")):
+            raise ValueError(f"HierarchyConfig.noise must be >= 0, got {self.noise}")
+        if self.num_replay_goals < 0:
+            raise ValueError(f"HierarchyConfig.num_replay_goals must be >= 0, got {self.num_replay_goals}")
+        if not 0.0 <= self.gamma < 1.0:
+            raise ValueError(f"HierarchyConfig.gamma must be in [0, 1), got {self.gamma}")
+        return self
+
+    @property
+    def explores(self) -> bool:
+        return self.per_level("exploration")[-1] == "rnd"
+
+    @property
+    def curious(self) -> list[bool]:
+        return [k == "curiosity" for k in self.per_level("exploration")]
+
+
+def preset(name: str, levels: int | None = None, **overrides) -> HierarchyConfig:
+    """The paper's methods as configs: ``hacx``, ``hac``, ``rnd`` (flat), ``chac``.
+
+    ``levels`` defaults to the paper's 4 (1 for flat ``rnd``). Other fields can be
+    overridden by keyword.
+    """
+    if name not in PRESETS:
+        raise ValueError(f"preset: unknown method {name!r}; allowed values are {sorted(PRESETS)}")
+    base = dict(PRESETS[name])
+    n = levels if levels is not None else base.pop("levels")
+    base.pop("levels", None)
+    if name == "rnd" and n != 1:
+        raise ValueError(f"preset('rnd') is the flat (1-level) baseline; levels must be 1, got {n}")
+    if base.get("exploration") == "top":
+        base["exploration"] = ["none"] * (n - 1) + ["rnd"]
+    if base.get("noise") == "growing":
+        # HACx: more noise higher up. 0.1 at the bottom, +0.1 per level (project's choice).
+        base["noise"] = [round(0.1 + 0.1 * i, 3) for i in range(n)]
+    base.update(overrides)
+    return HierarchyConfig(levels=n, **base).validate()
+
+
+PRESETS: dict[str, dict] = {
+    "hac": dict(levels=4, exploration="none", noise=0.2),
+    "hacx": dict(levels=4, exploration="top", noise="growing", tau=0.6),
+    "rnd": dict(levels=1, exploration="top", noise=0.2, tau=0.6),
+    "chac": dict(levels=4, exploration="curiosity", noise=0.2, eta=0.5),
+}
+
+
+class Hierarchy(TensorDictModuleBase):
+    """The levels of a HAC/HACx agent, built from a :class:`HierarchyConfig` and a task spec.
+
+    Level 0 outputs primitive actions; level i > 0 outputs subgoals in
+    ``spec.subgoal`` and receives subgoals from level i + 1; the top level receives
+    the end goal. With ``exploration="rnd"`` on the top level it also carries pi_e.
+
+    As a TensorDict module, ``forward`` composes the greedy policies top-down in one
+    step (``"observation"``, ``"desired_goal"`` -> ``"action"``): a stateless view
+    that TorchRL utilities can call. Hierarchical execution (subgoals held for up to
+    H steps, subgoal testing, hindsight transitions) is the job of
+    :class:`~hacx_torchrl.HierarchicalCollector`.
+
+    Examples:
+        >>> import hacx_envs
+        >>> from hacx_torchrl import Hierarchy, preset
+        >>> spec = hacx_envs.load("point", "four_rooms").task.hierarchy_spec
+        >>> agent = Hierarchy(preset("hacx", levels=3), spec)
+        >>> [lvl.goal_dim for lvl in agent.levels], agent.levels[-1].has_explorer
+        ([2, 2, 2], True)
+    """
+
+    in_keys = ["observation", "desired_goal"]
+    out_keys = ["action"]
+
+    def __init__(self, config: HierarchyConfig, spec: HierarchySpec) -> None:
+        super().__init__()
+        self.config = config.validate()
+        self.task_spec = spec
+        k = config.levels
+        horizons, noises = config.per_level("horizon"), config.per_level("noise")
+        qb = config.per_level("q_bound")
+        kinds = config.per_level("exploration")
+        levels = []
+        for i in range(k):
+            goal_dim = spec.end_goal.dim if i == k - 1 else spec.subgoal.dim
+            low, high = (spec.action_low, spec.action_high) if i == 0 else (spec.subgoal.low, spec.subgoal.high)
+            q_bound = qb[i] if qb[i] is not None else (1.0 / (1.0 - config.gamma) if k == 1 else horizons[i])
+            levels.append(
+                Level(
+                    i,
+                    obs_dim=spec.state_dim,
+                    goal_dim=goal_dim,
+                    action_low=low,
+                    action_high=high,
+                    horizon=horizons[i],
+                    hidden=config.hidden,
+                    noise=noises[i],
+                    random_action_prob=config.random_action_prob,
+                    q_bound=q_bound,
+                    explore=kinds[i] == "rnd",
+                )
+            )
+        self.levels = nn.ModuleList(levels)
+
+    @property
+    def num_levels(self) -> int:
+        return len(self.levels)
+
+    def forward(self, tensordict: TensorDictBase) -> TensorDictBase:
+        obs = tensordict.get("observation")
+        goal = tensordict.get("desired_goal")
+        for level in reversed(self.levels):
+            goal = level.actor.module(obs, goal)
+        tensordict.set("action", goal)
+        return tensordict
+
+    def numpy_actors(self) -> tuple[list, object | None]:
+        """Frozen numpy copies of every level's actor (and of pi_e) for the collector."""
+        with torch.no_grad():
+            actors = [lvl.actor.module.numpy_snapshot() for lvl in self.levels]
+            top = self.levels[-1]
+            explorer = top.explore_actor.module.numpy_snapshot() if top.has_explorer else None
+        return actors, explorer

@@ -1,0 +1,228 @@
+"""One level of a hierarchy: a goal-conditioned actor/critic pair (HAC, DDPG-style)."""
+
+from __future__ import annotations
+
+import math
+from typing import Sequence
+
+import numpy as np
+import torch
+from tensordict.nn import TensorDictModule
+from torch import nn
+from torchrl.modules import MLP
+
+__all__ = ["GoalActor", "BoundedCritic", "Level"]
+
+
+def _mlp(in_features: int, out_features: int, hidden: Sequence[int]) -> MLP:
+    net = MLP(
+        in_features=in_features,
+        out_features=out_features,
+        num_cells=list(hidden),
+        activation_class=nn.ReLU,
+    )
+    # HAC: hidden layers U(+-1/sqrt(fan_in)) (torch's Linear default), output layer U(+-3e-3).
+    last = [m for m in net.modules() if isinstance(m, nn.Linear)][-1]
+    nn.init.uniform_(last.weight, -3e-3, 3e-3)
+    nn.init.uniform_(last.bias, -3e-3, 3e-3)
+    return net
+
+
+class GoalActor(nn.Module):
+    """Deterministic actor ``a = tanh(MLP([s, g])) * half_range + offset``.
+
+    With ``goal_dim=0`` the goal input is dropped (HACx's exploration policy pi_e).
+
+    Examples:
+        >>> import torch
+        >>> actor = GoalActor(obs_dim=4, goal_dim=2, action_low=[-1, -1], action_high=[1, 3])
+        >>> actor(torch.zeros(5, 4), torch.zeros(5, 2)).shape
+        torch.Size([5, 2])
+    """
+
+    def __init__(
+        self,
+        obs_dim: int,
+        goal_dim: int,
+        action_low: Sequence[float] | np.ndarray,
+        action_high: Sequence[float] | np.ndarray,
+        hidden: Sequence[int] = (64, 64, 64),
+    ) -> None:
+        super().__init__()
+        low = torch.as_tensor(np.asarray(action_low, dtype=np.float32))
+        high = torch.as_tensor(np.asarray(action_high, dtype=np.float32))
+        if low.shape != high.shape or low.ndim != 1 or bool((low >= high).any()):
+            raise ValueError(f"GoalActor: action_low < action_high required (1-D), got {low} and {high}")
+        self.obs_dim, self.goal_dim, self.action_dim = obs_dim, goal_dim, int(low.numel())
+        self.register_buffer("half_range", (high - low) / 2)
+        self.register_buffer("offset", (high + low) / 2)
+        self.net = _mlp(obs_dim + goal_dim, self.action_dim, hidden)
+
+    def forward(self, observation: torch.Tensor, goal: torch.Tensor | None = None) -> torch.Tensor:
+        x = observation if self.goal_dim == 0 else torch.cat([observation, goal], -1)
+        return torch.tanh(self.net(x)) * self.half_range + self.offset
+
+    def numpy_snapshot(self) -> "_NumpyActor":
+        """A frozen float64 numpy copy for the collector's per-step hot loop.
+
+        A 3x64 MLP costs ~5 us in numpy against ~40 us through torch's per-op
+        dispatch on one sample; the weights only change between batches.
+        """
+        return _NumpyActor(self)
+
+
+class _NumpyActor:
+    def __init__(self, actor: GoalActor) -> None:
+        with torch.no_grad():
+            self.layers = [
+                (m.weight.detach().double().numpy().T.copy(), m.bias.detach().double().numpy().copy())
+                for m in actor.net.modules()
+                if isinstance(m, nn.Linear)
+            ]
+            self.half_range = actor.half_range.double().numpy().copy()
+            self.offset = actor.offset.double().numpy().copy()
+        self.goal_dim = actor.goal_dim
+
+    def __call__(self, observation: np.ndarray, goal: np.ndarray | None) -> np.ndarray:
+        x = observation if self.goal_dim == 0 else np.concatenate([observation, goal], -1)
+        *hidden, (w, b) = self.layers
+        for hw, hb in hidden:
+            x = np.maximum(x @ hw + hb, 0.0)
+        return np.tanh(x @ w + b) * self.half_range + self.offset
+
+
+class BoundedCritic(nn.Module):
+    """Q-function bounded in ``[-q_bound, 0]``: ``-q_bound * sigmoid(MLP([s, g, a]) + q_offset)``.
+
+    ``q_offset = -ln(q_bound / q_init - 1)`` so that a fresh critic outputs about
+    ``-q_init`` (HAC: 0.067) everywhere. With ``goal_dim=0`` there is no goal input.
+
+    Examples:
+        >>> import torch
+        >>> critic = BoundedCritic(obs_dim=4, goal_dim=2, action_dim=2, q_bound=10)
+        >>> q = critic(torch.zeros(3, 4), torch.zeros(3, 2), torch.zeros(3, 2))
+        >>> bool(((q > -0.07) & (q < -0.06)).all())
+        True
+    """
+
+    def __init__(
+        self,
+        obs_dim: int,
+        goal_dim: int,
+        action_dim: int,
+        q_bound: float,
+        hidden: Sequence[int] = (64, 64, 64),
+        q_init: float = 0.067,
+    ) -> None:
+        super().__init__()
+        if q_bound <= q_init:
+            raise ValueError(f"BoundedCritic: q_bound must be > q_init={q_init}, got {q_bound}")
+        self.goal_dim = goal_dim
+        self.q_bound = float(q_bound)
+        self.q_offset = -math.log(q_bound / q_init - 1.0)
+        self.net = _mlp(obs_dim + goal_dim + action_dim, 1, hidden)
+
+    def forward(self, observation: torch.Tensor, *inputs: torch.Tensor) -> torch.Tensor:
+        # inputs = (goal, action) or (action,) when goal_dim == 0
+        x = torch.cat([observation, *inputs], -1)
+        return -self.q_bound * torch.sigmoid(self.net(x) + self.q_offset)
+
+
+class Level(nn.Module):
+    """A level of a HAC/HACx hierarchy: actor and critic ``TensorDictModule`` s.
+
+    Level 0 acts with primitive actions; levels ``> 0`` act with subgoals (the
+    action space is the subgoal space). The top level's goal is the end goal.
+    A level can carry an exploration head (HACx's pi_e with its own critic):
+    ``explore_actor`` / ``explore_critic`` read only ``"observation"``.
+
+    Keys: the actor reads ``("observation", "goal")`` and writes ``"action"``;
+    the critic reads ``("observation", "goal", "action")`` and writes
+    ``"state_action_value"``.
+
+    Args:
+        index: the level number (0 = primitive actions).
+        obs_dim: state dimension.
+        goal_dim: dimension of the goals this level receives.
+        action_low, action_high: bounds of this level's actions.
+        horizon: H, the number of attempts this level gets per goal.
+
+    Keyword Args:
+        hidden: hidden layer sizes (HAC: 3x64).
+        noise: Gaussian noise std as a fraction of the action half-range.
+        random_action_prob: probability of a uniform random action in training.
+        q_bound: the critic's bound (default ``horizon``, HAC's ``-H``).
+        explore: whether to add HACx's exploration head.
+
+    Examples:
+        >>> import torch
+        >>> from tensordict import TensorDict
+        >>> lvl = Level(0, obs_dim=4, goal_dim=2, action_low=[-1, -1], action_high=[1, 1], horizon=10)
+        >>> td = TensorDict({"observation": torch.zeros(8, 4), "goal": torch.zeros(8, 2)}, [8])
+        >>> lvl.critic(lvl.actor(td))["state_action_value"].shape
+        torch.Size([8, 1])
+    """
+
+    def __init__(
+        self,
+        index: int,
+        obs_dim: int,
+        goal_dim: int,
+        action_low: Sequence[float] | np.ndarray,
+        action_high: Sequence[float] | np.ndarray,
+        horizon: int,
+        *,
+        hidden: Sequence[int] = (64, 64, 64),
+        noise: float = 0.2,
+        random_action_prob: float = 0.3,
+        q_bound: float | None = None,
+        explore: bool = False,
+    ) -> None:
+        super().__init__()
+        if horizon < 1:
+            raise ValueError(f"Level {index}: horizon (H) must be >= 1, got {horizon}")
+        if noise < 0 or not 0 <= random_action_prob <= 1:
+            raise ValueError(
+                f"Level {index}: noise must be >= 0 and random_action_prob in [0, 1], "
+                f"got noise={noise}, random_action_prob={random_action_prob}"
+            )
+        self.index, self.obs_dim, self.goal_dim, self.horizon = index, obs_dim, goal_dim, horizon
+        self.noise, self.random_action_prob = float(noise), float(random_action_prob)
+        self.q_bound = float(horizon if q_bound is None else q_bound)
+        self.register_buffer("action_low", torch.as_tensor(np.asarray(action_low, dtype=np.float32)))
+        self.register_buffer("action_high", torch.as_tensor(np.asarray(action_high, dtype=np.float32)))
+        adim = int(self.action_low.numel())
+        self.action_dim = adim
+        self.actor = TensorDictModule(
+            GoalActor(obs_dim, goal_dim, action_low, action_high, hidden),
+            in_keys=["observation", "goal"],
+            out_keys=["action"],
+        )
+        self.critic = TensorDictModule(
+            BoundedCritic(obs_dim, goal_dim, adim, self.q_bound, hidden),
+            in_keys=["observation", "goal", "action"],
+            out_keys=["state_action_value"],
+        )
+        self.explore_actor: TensorDictModule | None = None
+        self.explore_critic: TensorDictModule | None = None
+        if explore:
+            self.explore_actor = TensorDictModule(
+                GoalActor(obs_dim, 0, action_low, action_high, hidden),
+                in_keys=["observation"],
+                out_keys=["action"],
+            )
+            self.explore_critic = TensorDictModule(
+                BoundedCritic(obs_dim, 0, adim, self.q_bound, hidden),
+                in_keys=["observation", "action"],
+                out_keys=["state_action_value"],
+            )
+
+    @property
+    def has_explorer(self) -> bool:
+        return self.explore_actor is not None
+
+    def extra_repr(self) -> str:
+        return (
+            f"index={self.index}, horizon={self.horizon}, goal_dim={self.goal_dim}, "
+            f"action_dim={self.action_dim}, noise={self.noise}, explore={self.has_explorer}"
+        )

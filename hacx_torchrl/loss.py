@@ -1,0 +1,129 @@
+"""HAC's per-level objective: DDPG without target networks, TD(0), clipped targets."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import torch
+from tensordict.nn import TensorDictModule
+from tensordict.utils import NestedKey
+from torchrl.objectives import DDPGLoss, ValueEstimators
+from torchrl.objectives.value import TD0Estimator
+
+__all__ = ["HACLoss"]
+
+
+class _ClippedTD0Estimator(TD0Estimator):
+    """TD(0) whose target ``r + gamma * (1 - no_bootstrap) * Q(s', pi(s'))`` is clipped."""
+
+    def __init__(self, *, low: float, high: float, **kwargs) -> None:
+        super().__init__(**kwargs)
+        self.low, self.high = float(low), float(high)
+
+    def value_estimate(self, tensordict, target_params=None, next_value=None, **kwargs):
+        target = super().value_estimate(tensordict, target_params=target_params, next_value=next_value, **kwargs)
+        return target.clamp(self.low, self.high)
+
+
+class HACLoss(DDPGLoss):
+    """The loss of one HAC level: torchrl's :class:`~torchrl.objectives.DDPGLoss` as HAC uses it.
+
+    - no target networks (``delay_actor=False, delay_value=False``): the TD target
+      uses the current, detached critic and actor (HAC's reference code);
+    - TD(0) with ``gamma`` (HAC: 0.98);
+    - the target is clipped to ``[-q_bound, 0]`` (HAC; pass ``clip_target=False`` for CHAC,
+      whose code does not clip);
+    - bootstrapping is cut by a dedicated ``("next", "no_bootstrap")`` flag set on
+      goal-reached and subgoal-test-penalty transitions. It is kept apart from the
+      episode's ``done``/``terminated`` flags: running out of time is never terminal.
+
+    Args:
+        actor_network: a level's actor (reads observation[, goal], writes ``"action"``).
+        value_network: a level's critic (writes ``"state_action_value"``).
+
+    Keyword Args:
+        q_bound: the critic bound H; targets are clipped to ``[-q_bound, 0]``.
+        gamma: discount (HAC: 0.98).
+        clip_target: clip the TD target (HAC: True, CHAC: False).
+        loss_function: ``"l2"`` (HAC: MSE), ``"l1"`` or ``"smooth_l1"``.
+
+    Examples:
+        >>> import torch
+        >>> from tensordict import TensorDict
+        >>> from hacx_torchrl import Level, HACLoss
+        >>> lvl = Level(0, obs_dim=3, goal_dim=2, action_low=[-1], action_high=[1], horizon=5)
+        >>> loss = HACLoss(lvl.actor, lvl.critic, q_bound=5)
+        >>> n = 4
+        >>> batch = TensorDict({
+        ...     "observation": torch.randn(n, 3), "goal": torch.randn(n, 2), "action": torch.rand(n, 1),
+        ...     "next": {"observation": torch.randn(n, 3), "goal": torch.randn(n, 2),
+        ...              "reward": -torch.ones(n, 1), "no_bootstrap": torch.zeros(n, 1, dtype=torch.bool)},
+        ... }, [n])
+        >>> out = loss(batch)
+        >>> sorted(k for k in out.keys() if k.startswith("loss"))
+        ['loss_actor', 'loss_value']
+    """
+
+    @dataclass
+    class _AcceptedKeys(DDPGLoss._AcceptedKeys):
+        """Keys read by the loss; by default ``done`` and ``terminated`` both point at ``"no_bootstrap"``.
+
+        Attributes:
+            done (NestedKey): the flag that cuts bootstrapping. Defaults to ``"no_bootstrap"``.
+            terminated (NestedKey): same as ``done``. Defaults to ``"no_bootstrap"``.
+        """
+
+        done: NestedKey = "no_bootstrap"
+        terminated: NestedKey = "no_bootstrap"
+
+    default_keys = _AcceptedKeys
+    tensor_keys: _AcceptedKeys
+
+    def __init__(
+        self,
+        actor_network: TensorDictModule,
+        value_network: TensorDictModule,
+        *,
+        q_bound: float,
+        gamma: float = 0.98,
+        clip_target: bool = True,
+        loss_function: str = "l2",
+    ) -> None:
+        if q_bound <= 0:
+            raise ValueError(f"HACLoss: q_bound must be > 0, got {q_bound}")
+        if not 0 <= gamma <= 1:
+            raise ValueError(f"HACLoss: gamma must be in [0, 1], got {gamma}")
+        self.q_bound, self.clip_target = float(q_bound), bool(clip_target)
+        super().__init__(
+            actor_network,
+            value_network,
+            loss_function=loss_function,
+            delay_actor=False,
+            delay_value=False,
+        )
+        self.make_value_estimator(ValueEstimators.TD0, gamma=gamma)
+
+    def make_value_estimator(self, value_type: ValueEstimators | None = None, **hyperparams) -> HACLoss:
+        if value_type not in (None, ValueEstimators.TD0):
+            raise ValueError(f"HACLoss: only ValueEstimators.TD0 is supported, got {value_type}")
+        gamma = hyperparams.pop("gamma", 0.98)
+        low, high = (-self.q_bound, 0.0) if self.clip_target else (-float("inf"), float("inf"))
+        self._value_estimator = _ClippedTD0Estimator(
+            low=low, high=high, gamma=gamma, value_network=self.actor_critic, **hyperparams
+        )
+        self._value_estimator.set_keys(
+            value=self.tensor_keys.state_action_value,
+            reward=self.tensor_keys.reward,
+            done=self.tensor_keys.done,
+            terminated=self.tensor_keys.terminated,
+        )
+        return self
+
+    @property
+    def gamma(self) -> float:
+        return float(self._value_estimator.gamma)
+
+    @torch.no_grad()
+    def target(self, tensordict) -> torch.Tensor:
+        """The (clipped) TD target the critic regresses to, for inspection and tests."""
+        return self._value_estimator.value_estimate(tensordict.clone(False)).squeeze(-1)

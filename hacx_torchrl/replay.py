@@ -1,0 +1,77 @@
+"""One replay buffer per level, sized as in HAC's reference code."""
+
+from __future__ import annotations
+
+import math
+
+import torch
+from torchrl.data import LazyTensorStorage, TensorDictReplayBuffer
+from torchrl.data.replay_buffers import RandomSampler
+
+from hacx_torchrl.hierarchy import Hierarchy
+
+__all__ = ["hac_buffer_size", "make_replay_buffers"]
+
+
+def hac_buffer_size(
+    level: int,
+    horizons: list[int],
+    *,
+    num_replay_goals: int = 2,
+    episodes_to_store: int = 500,
+    ceiling: int = 10_000_000,
+) -> int:
+    """HAC's buffer capacity for ``level``.
+
+    ``(1 + num_replay_goals) * H_i`` transitions per attempt (``+ H_i // 3``
+    subgoal-test penalties above level 0), times the attempts one top-level goal
+    can cause at this level (product of the horizons above), times
+    ``episodes_to_store``, capped at ``ceiling``. 3 levels, H = 10:
+    1,500,000 / 165,000 / 16,500.
+    """
+    h = horizons[level]
+    per_attempt = (1 + num_replay_goals) * h + (h // 3 if level > 0 else 0)
+    above = math.prod(horizons[level + 1 :])
+    return int(min(per_attempt * above * episodes_to_store, ceiling))
+
+
+def make_replay_buffers(
+    hierarchy: Hierarchy,
+    *,
+    sizes: list[int] | None = None,
+    episodes_to_store: int = 500,
+    max_size: int = 10_000_000,
+    batch_size: int | None = None,
+) -> list[TensorDictReplayBuffer]:
+    """A :class:`~torchrl.data.TensorDictReplayBuffer` with :class:`~torchrl.data.LazyTensorStorage` per level.
+
+    Sampling is uniform with replacement (HAC). ``max_size`` caps every level
+    (the lazy storage allocates its whole capacity at the first write). Leave
+    ``batch_size`` unset to pass HAC's ``min(len(buffer), 1024)`` to ``sample``.
+
+    Examples:
+        >>> import hacx_envs
+        >>> from hacx_torchrl import Hierarchy, preset
+        >>> from hacx_torchrl.replay import make_replay_buffers
+        >>> spec = hacx_envs.load("point", "reacher").task.hierarchy_spec
+        >>> rbs = make_replay_buffers(Hierarchy(preset("hac", levels=3), spec))
+        >>> [rb.storage.max_size for rb in rbs]
+        [1500000, 165000, 16500]
+    """
+    horizons = [lvl.horizon for lvl in hierarchy.levels]
+    if sizes is None:
+        ng = hierarchy.config.num_replay_goals
+        sizes = [
+            min(hac_buffer_size(i, horizons, num_replay_goals=ng, episodes_to_store=episodes_to_store), max_size)
+            for i in range(len(horizons))
+        ]
+    if len(sizes) != len(horizons) or any(s < 1 for s in sizes):
+        raise ValueError(f"make_replay_buffers: sizes must be {len(horizons)} positive ints, got {sizes}")
+    return [
+        TensorDictReplayBuffer(
+            storage=LazyTensorStorage(int(s), device=torch.device("cpu")),
+            sampler=RandomSampler(),
+            batch_size=batch_size,
+        )
+        for s in sizes
+    ]

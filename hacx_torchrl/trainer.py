@@ -1,0 +1,372 @@
+"""HAC's training schedule as a plain loop over the components (read it top to bottom)."""
+
+from __future__ import annotations
+
+import dataclasses
+import os
+import random
+import shutil
+import time
+from typing import Any
+
+import numpy as np
+import torch
+from tensordict import TensorDictBase
+from tqdm.auto import tqdm
+
+from hacx_torchrl.collector import HierarchicalCollector, level_key, split_batch
+from hacx_torchrl.csv_logger import CSVLogger
+from hacx_torchrl.curiosity import CuriosityReward
+from hacx_torchrl.goal_env import GoalEnv
+from hacx_torchrl.hierarchy import Hierarchy
+from hacx_torchrl.loss import HACLoss
+from hacx_torchrl.replay import make_replay_buffers
+from hacx_torchrl.rnd import RNDCurriculum
+from hacx_torchrl.transition import TransitionType
+
+__all__ = ["TrainerConfig", "Trainer", "exploration_batch"]
+
+
+@dataclasses.dataclass
+class TrainerConfig:
+    """HAC's schedule (ant code defaults) and this project's run settings.
+
+    Attributes:
+        episodes: training-episode budget.
+        pretrain_episodes: episodes collected before learning starts (HAC four rooms: 30).
+        updates: gradient updates per level after each training episode (HAC: 40).
+        batch_size: transitions per update, ``min(buffer size, batch_size)`` (HAC: 1024).
+        lr: Adam learning rate of actors and critics (HAC: 1e-3).
+        min_buffer: a level learns only once its buffer holds more than this (HAC: 250).
+        eval_every: training episodes between evaluations (HAC: 100).
+        test_episodes: greedy test episodes per evaluation (the paper: 50; HAC: 100).
+        checkpoint_every: training episodes between checkpoints (0: only at the end).
+        episodes_to_store, max_buffer_size: replay sizes (HAC's formula, capped).
+        seed: seeds torch, numpy, the env and the collector.
+        progress: show a tqdm bar.
+    """
+
+    episodes: int = 1000
+    pretrain_episodes: int = 30
+    updates: int = 40
+    batch_size: int = 1024
+    lr: float = 1e-3
+    min_buffer: int = 250
+    eval_every: int = 100
+    test_episodes: int = 50
+    checkpoint_every: int = 100
+    episodes_to_store: int = 500
+    max_buffer_size: int = 2_000_000
+    seed: int = 0
+    progress: bool = True
+
+    def validate(self) -> TrainerConfig:
+        for name in ("episodes", "pretrain_episodes", "updates", "min_buffer", "checkpoint_every", "seed"):
+            if getattr(self, name) < 0:
+                raise ValueError(f"TrainerConfig.{name} must be >= 0, got {getattr(self, name)}")
+        for name in ("batch_size", "eval_every", "test_episodes", "episodes_to_store", "max_buffer_size"):
+            if getattr(self, name) < 1:
+                raise ValueError(f"TrainerConfig.{name} must be >= 1, got {getattr(self, name)}")
+        if self.lr <= 0:
+            raise ValueError(f"TrainerConfig.lr must be > 0, got {self.lr}")
+        return self
+
+
+def exploration_batch(batch: TensorDictBase, rnd: RNDCurriculum) -> TensorDictBase:
+    """HACx's Future/Present Exploration MDP rewards for pi_e, recomputed with the current RND phase.
+
+    Hindsight-action rows get 0 if the state reached is "new", else -1, and stop
+    bootstrapping where new (reaching a new region ends the exploration task, like a
+    goal: this project's choice, the paper's UMDP convention); subgoal-test rows keep
+    their penalty -H.
+    """
+    penalty = (batch.get("transition_type") == int(TransitionType.SUBGOAL_TEST)).unsqueeze(-1)
+    r_new = rnd.reward(batch.get(("next", "achieved_goal")))
+    batch.set(("next", "reward"), torch.where(penalty, batch.get(("next", "reward")), r_new))
+    batch.set(("next", "no_bootstrap"), penalty | (r_new == 0))
+    return batch
+
+
+class _Learner:
+    """Losses and optimizers of one actor/critic pair."""
+
+    def __init__(self, actor, critic, *, q_bound: float, gamma: float, lr: float, clip_target: bool) -> None:
+        self.loss = HACLoss(actor, critic, q_bound=q_bound, gamma=gamma, clip_target=clip_target)
+        self.actor_opt = torch.optim.Adam(actor.parameters(), lr=lr)
+        self.critic_opt = torch.optim.Adam(critic.parameters(), lr=lr)
+
+    def update(self, batch: TensorDictBase) -> dict[str, float]:
+        # HAC: the critic first, then the actor against the updated critic.
+        loss_value, meta = self.loss.loss_value(batch)
+        self.critic_opt.zero_grad()
+        loss_value.backward()
+        self.critic_opt.step()
+        loss_actor, _ = self.loss.loss_actor(batch)
+        self.actor_opt.zero_grad()
+        loss_actor.backward()
+        self.actor_opt.step()
+        return {
+            "loss_value": float(loss_value.detach()),
+            "loss_actor": float(loss_actor.detach()),
+            "q": float(meta["pred_value"].mean()),
+        }
+
+    def state_dict(self) -> dict:
+        return {"actor_opt": self.actor_opt.state_dict(), "critic_opt": self.critic_opt.state_dict()}
+
+    def load_state_dict(self, sd: dict) -> None:
+        self.actor_opt.load_state_dict(sd["actor_opt"])
+        self.critic_opt.load_state_dict(sd["critic_opt"])
+
+
+class Trainer:
+    """Trains a :class:`Hierarchy` with HAC's schedule; HACx and CHAC add their exploration parts.
+
+    Each training episode is collected whole by a :class:`HierarchicalCollector`; its
+    transitions go to one replay buffer per level (plus, with an exploration head,
+    the top level's hindsight-action and penalty rows to pi_e's buffer); the RND
+    curriculum records the visited states and advances every N episodes; then, past
+    the pre-training episodes, each level makes ``updates`` DDPG updates. Every
+    ``eval_every`` episodes, ``test_episodes`` greedy episodes measure the success rate
+    and the average closest distance to the goal (the paper's metric). One CSV row per
+    training episode and per evaluation, checkpoints with everything needed to resume.
+
+    Examples:
+        >>> import tempfile, hacx_envs
+        >>> from hacx_torchrl import GoalEnv, Hierarchy, preset
+        >>> from hacx_torchrl.trainer import Trainer, TrainerConfig
+        >>> env = GoalEnv(hacx_envs.load("point", "reacher"))
+        >>> agent = Hierarchy(preset("hac", levels=2, horizon=5), env.hierarchy_spec)
+        >>> cfg = TrainerConfig(episodes=3, pretrain_episodes=1, updates=2, batch_size=32,
+        ...                     eval_every=3, test_episodes=1, progress=False)
+        >>> log = Trainer(env, agent, cfg, run_dir=tempfile.mkdtemp()).train()
+        >>> int(log["episode"].max())
+        2
+    """
+
+    def __init__(
+        self,
+        env: GoalEnv,
+        hierarchy: Hierarchy,
+        config: TrainerConfig,
+        *,
+        run_dir: str,
+        rnd: RNDCurriculum | None = None,
+        run_config: dict[str, Any] | None = None,
+    ) -> None:
+        self.config = config.validate()
+        self.env, self.agent, self.run_dir = env, hierarchy, run_dir
+        hc = hierarchy.config
+        if hc.explores and rnd is None:
+            spec = env.hierarchy_spec.end_goal
+            rnd = RNDCurriculum(input_low=spec.low, input_high=spec.high, seed=config.seed)
+        self.rnd = rnd if hc.explores else None
+        self._seed_everything(config.seed)
+        self.collector = HierarchicalCollector(env, hierarchy, frames_per_batch=1)
+        self.collector.set_seed(config.seed)
+        self.buffers = make_replay_buffers(
+            hierarchy, episodes_to_store=config.episodes_to_store, max_size=config.max_buffer_size
+        )
+        clip = not any(hc.curious)  # CHAC's code does not clip the target
+        self.learners = [
+            _Learner(lvl.actor, lvl.critic, q_bound=lvl.q_bound, gamma=hc.gamma, lr=config.lr, clip_target=clip)
+            for lvl in hierarchy.levels
+        ]
+        top = hierarchy.levels[-1]
+        self.explorer = None
+        if self.rnd is not None:
+            self.explorer = _Learner(top.explore_actor, top.explore_critic, q_bound=top.q_bound, gamma=hc.gamma,
+                                     lr=config.lr, clip_target=True)
+            self.explore_buffer = make_replay_buffers(
+                hierarchy, sizes=[self.buffers[-1].storage.max_size] * hierarchy.num_levels
+            )[-1]
+        self.curiosity = [
+            CuriosityReward(hierarchy.task_spec.state_dim, lvl.action_dim, eta=hc.eta, lr=config.lr,
+                            err_list_size=rb.storage.max_size) if curious else None
+            for lvl, rb, curious in zip(hierarchy.levels, self.buffers, hc.curious)
+        ]
+        self.logger = CSVLogger(run_dir, config=run_config)
+        self.episode = 0  # training episodes done
+        self.total_steps = 0
+        self.wall_time = 0.0
+
+    @staticmethod
+    def _seed_everything(seed: int) -> None:
+        random.seed(seed)
+        np.random.seed(seed)
+        torch.manual_seed(seed)
+
+    # ----- the loop -----
+    def train(self):
+        cfg = self.config
+        bar = tqdm(total=cfg.episodes, initial=self.episode, disable=not cfg.progress, desc="train")
+        if self.episode == 0:
+            self.evaluate()
+        while self.episode < cfg.episodes:
+            t0 = time.perf_counter()
+            batch = self.collector.rollout()  # one whole training episode
+            self.store(batch)
+            t1 = time.perf_counter()
+            metrics = self.learn() if self.episode >= cfg.pretrain_episodes else {}
+            t2 = time.perf_counter()
+            ep = batch["episodes"]
+            self.total_steps += int(ep["steps"].sum())
+            self.wall_time += t2 - t0
+            row = {
+                "episode": self.episode, "kind": "train", "total_steps": self.total_steps,
+                "success": float(ep["success"].float().mean()),
+                "closest_distance": float(ep["closest_distance"].mean()), "steps": int(ep["steps"].sum()),
+                "flips": int(ep["flips"].sum()), "explore": bool(ep["explore"].any()),
+                "collect_time": t1 - t0, "learn_time": t2 - t1, "wall_time": self.wall_time, **metrics,
+            }
+            if self.rnd is not None:
+                row["rnd_phase"] = self.rnd.phase
+            self.logger.log(row)
+            self.episode += 1
+            bar.update(1)
+            if self.episode % cfg.eval_every == 0 or self.episode == cfg.episodes:
+                ev = self.evaluate()
+                bar.set_postfix(success=f"{ev['success']:.2f}", dist=f"{ev['closest_distance']:.2f}")
+            if (cfg.checkpoint_every and self.episode % cfg.checkpoint_every == 0) or self.episode == cfg.episodes:
+                self.save_checkpoint()
+        bar.close()
+        return self.logger.read()
+
+    def store(self, batch: TensorDictBase) -> None:
+        """Extend the per-level buffers; feed the RND curriculum the visited states."""
+        top = self.agent.num_levels - 1
+        for part in split_batch(batch):
+            for i, rb in enumerate(self.buffers):
+                td = part[level_key(i)]
+                if td.numel():
+                    rb.extend(td)
+            if self.rnd is not None:
+                td = part[level_key(top)]
+                keep = td["transition_type"] != int(TransitionType.HINDSIGHT_GOAL)
+                if keep.any():
+                    self.explore_buffer.extend(td[keep])
+                self.rnd.record(part["visited", "achieved_goal"])
+                self.rnd.end_episode(part["episodes"].numel())
+
+    def learn(self) -> dict[str, float]:
+        cfg, metrics = self.config, {}
+        for i, (rb, learner, cur) in enumerate(zip(self.buffers, self.learners, self.curiosity)):
+            if len(rb) <= cfg.min_buffer:
+                continue
+            acc = []
+            for _ in range(cfg.updates):
+                batch = rb.sample(min(len(rb), cfg.batch_size))
+                if cur is not None:
+                    cur.mix(batch)  # the bonus uses the forward model before its update (CHAC)
+                acc.append(learner.update(batch))
+                if cur is not None:
+                    cur.update(batch)
+            for key in acc[0]:
+                metrics[f"{key}/level_{i}"] = float(np.mean([a[key] for a in acc]))
+        if self.explorer is not None and len(self.explore_buffer) > cfg.min_buffer:
+            acc = []
+            for _ in range(cfg.updates):
+                batch = exploration_batch(self.explore_buffer.sample(min(len(self.explore_buffer), cfg.batch_size)), self.rnd)
+                acc.append(self.explorer.update(batch))
+            for key in acc[0]:
+                metrics[f"{key}/explore"] = float(np.mean([a[key] for a in acc]))
+        return metrics
+
+    def evaluate(self) -> dict[str, float]:
+        ep = self.collector.evaluate(self.config.test_episodes)
+        row = {
+            "episode": self.episode, "kind": "eval", "total_steps": self.total_steps,
+            "success": float(ep["success"].float().mean()), "closest_distance": float(ep["closest_distance"].mean()),
+            "steps": int(ep["steps"].sum()), "flips": int(ep["flips"].sum()), "wall_time": self.wall_time,
+        }
+        self.logger.log(row)
+        return row
+
+    # ----- checkpoints -----
+    def save_checkpoint(self) -> str:
+        """Write ``<run_dir>/checkpoint`` atomically (a temp folder, then a rename)."""
+        final = os.path.join(self.run_dir, "checkpoint")
+        tmp = final + ".tmp"
+        shutil.rmtree(tmp, ignore_errors=True)
+        os.makedirs(tmp)
+        for i, rb in enumerate(self.buffers):
+            rb.dumps(os.path.join(tmp, f"buffer_{i}"))
+        if self.explorer is not None:
+            self.explore_buffer.dumps(os.path.join(tmp, "buffer_explore"))
+        task_random = getattr(getattr(self.env.base_env, "task", None), "random", None)
+        state = {
+            "agent": self.agent.state_dict(),
+            "learners": [lr.state_dict() for lr in self.learners],
+            "explorer": self.explorer.state_dict() if self.explorer is not None else None,
+            "rnd": self.rnd.state_dict() if self.rnd is not None else None,
+            "rnd_opt": self.rnd.optimizer.state_dict() if self.rnd is not None else None,
+            "curiosity": [
+                None if c is None else {"model": c.state_dict(), "opt": c.optimizer.state_dict()} for c in self.curiosity
+            ],
+            "counters": {"episode": self.episode, "total_steps": self.total_steps, "wall_time": self.wall_time},
+            "rng": {
+                "torch": torch.get_rng_state(),
+                "numpy": _np_state(np.random.get_state()),
+                "python": repr(random.getstate()),
+                "collector": repr(self.collector._rng.bit_generator.state),
+                "collector_episode": self.collector._episode,
+                "env_goal_rng": repr(self.env._rng.bit_generator.state),
+                "task": _np_state(task_random.get_state()) if task_random is not None else None,
+            },
+        }
+        torch.save(state, os.path.join(tmp, "state.pt"))
+        shutil.rmtree(final, ignore_errors=True)
+        os.replace(tmp, final)
+        return final
+
+    def load_checkpoint(self) -> bool:
+        """Restore from ``<run_dir>/checkpoint`` if present; drop CSV rows logged after it."""
+        path = os.path.join(self.run_dir, "checkpoint")
+        if not os.path.isdir(path):
+            return False
+        state = torch.load(os.path.join(path, "state.pt"), weights_only=True)
+        self.agent.load_state_dict(state["agent"])
+        for lr, sd in zip(self.learners, state["learners"]):
+            lr.load_state_dict(sd)
+        for i, rb in enumerate(self.buffers):
+            rb.loads(os.path.join(path, f"buffer_{i}"))
+        if self.explorer is not None:
+            self.explorer.load_state_dict(state["explorer"])
+            self.explore_buffer.loads(os.path.join(path, "buffer_explore"))
+            self.rnd.load_state_dict(state["rnd"])
+            self.rnd.optimizer.load_state_dict(state["rnd_opt"])
+        for c, sd in zip(self.curiosity, state["curiosity"]):
+            if c is not None:
+                c.load_state_dict(sd["model"])
+                c.optimizer.load_state_dict(sd["opt"])
+        counters = state["counters"]
+        self.episode, self.total_steps, self.wall_time = counters["episode"], counters["total_steps"], counters["wall_time"]
+        rng = state["rng"]
+        torch.set_rng_state(rng["torch"])
+        np.random.set_state(_np_unstate(rng["numpy"]))
+        random.setstate(_literal(rng["python"]))
+        self.collector._rng.bit_generator.state = _literal(rng["collector"])
+        self.collector._episode = rng["collector_episode"]
+        self.env._rng.bit_generator.state = _literal(rng["env_goal_rng"])
+        task_random = getattr(getattr(self.env.base_env, "task", None), "random", None)
+        if rng["task"] is not None and task_random is not None:
+            task_random.set_state(_np_unstate(rng["task"]))
+        self.logger.truncate(self.episode - 1)
+        return True
+
+
+def _np_state(state: tuple) -> list:
+    # numpy's legacy RandomState state, with its key array as a tensor (weights_only-safe)
+    name, keys, pos, has_gauss, cached = state
+    return [name, torch.from_numpy(np.asarray(keys, dtype=np.int64)), int(pos), int(has_gauss), float(cached)]
+
+
+def _np_unstate(state: list) -> tuple:
+    name, keys, pos, has_gauss, cached = state
+    return (name, keys.numpy().astype(np.uint32), pos, has_gauss, cached)
+
+
+def _literal(text: str):
+    import ast
+
+    return ast.literal_eval(text)

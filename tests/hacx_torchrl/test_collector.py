@@ -1,0 +1,168 @@
+"""Hand-derived HAC transitions on a scripted 1-D episode, and collector plumbing."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import torch
+
+from hacx_torchrl import GoalEnv, HierarchicalCollector, Hierarchy, HierarchyConfig, TransitionType, level_key
+from toy import LineEnv, line_spec, scripted
+
+HA, HG, ST = TransitionType.HINDSIGHT_ACTION, TransitionType.HINDSIGHT_GOAL, TransitionType.SUBGOAL_TEST
+
+
+def make(goal=3.0, top=lambda s, g: s + 1.0, bottom=lambda s, g: 0.6, *, H=(2, 2), test_prob=0.0, goals=1, max_actions=10, explore=False, tau=1.0):
+    spec = line_spec(max_actions=max_actions)
+    cfg = HierarchyConfig(
+        levels=2, horizon=list(H), noise=0.0, random_action_prob=0.0, subgoal_test_prob=test_prob,
+        num_replay_goals=goals, exploration=["none", "rnd"] if explore else "none", tau=tau,
+    )
+    agent = Hierarchy(cfg, spec)
+    env = GoalEnv(LineEnv(goal=goal), spec=spec)
+    col = HierarchicalCollector(env, agent, frames_per_batch=1, total_frames=-1)
+    actors = [scripted(bottom), scripted(top)]
+    agent.numpy_actors = lambda: (actors, scripted(top) if explore else None)
+    return col
+
+
+def rows(td):
+    """(obs, goal, action, next_obs, reward, no_bootstrap, type) per row, rounded."""
+    r = lambda t: [round(float(v), 6) for v in t.reshape(-1)]  # noqa: E731
+    return [
+        (r(td["observation"][j])[0], r(td["goal"][j])[0], r(td["action"][j])[0], r(td["next", "observation"][j])[0],
+         float(td["next", "reward"][j]), bool(td["next", "no_bootstrap"][j]), int(td["transition_type"][j]))
+        for j in range(td.batch_size[0])
+    ]
+
+
+def test_reachable_subgoals_exact_transitions():
+    col = make()
+    b = col.rollout()
+    assert rows(b[level_key(0)]) == [
+        (0.0, 1.0, 0.6, 0.6, 0.0, True, HA),  # subgoal 1.0 reached at 0.6 (|0.4| <= 0.5)
+        (0.0, 0.6, 0.6, 0.6, 0.0, True, HG),  # hindsight goal = last achieved state
+        (0.6, 1.6, 0.6, 1.2, 0.0, True, HA),
+        (0.6, 1.2, 0.6, 1.2, 0.0, True, HG),
+    ]
+    assert rows(b[level_key(1)]) == [
+        (0.0, 3.0, 1.0, 0.6, -1.0, False, HA),  # lower level reached it: keep the proposed subgoal
+        (0.6, 3.0, 1.6, 1.2, -1.0, False, HA),
+        (0.0, 1.2, 1.0, 0.6, -1.0, False, HG),  # |0.6 - 1.2| > 0.5: relabelled but missed
+        (0.6, 1.2, 1.6, 1.2, 0.0, True, HG),
+    ]
+    ep = b["episodes"]
+    assert ep["steps"].tolist() == [2] and ep["success"].tolist() == [False]
+    assert ep["closest_distance"].item() == pytest.approx(1.8)
+    assert b["collector", "traj_ids"].tolist() == [0, 0]  # one id per primitive action
+    assert b["visited", "achieved_goal"].reshape(-1).tolist() == pytest.approx([0.0, 0.6, 1.2])
+
+
+def test_missed_tested_subgoal_gets_penalty_and_hindsight_action():
+    # Top proposes x + 3; the bottom moves 0.6 per step and misses after H0 = 2 attempts.
+    col = make(top=lambda s, g: s + 3.0, H=(2, 1), test_prob=1.0)
+    b = col.rollout()
+    lvl1 = rows(b[level_key(1)])
+    assert lvl1 == [
+        (0.0, 3.0, 1.2, 1.2, -1.0, False, HA),  # hindsight action = the state reached, 1.2
+        (0.0, 3.0, 3.0, 1.2, -1.0, True, ST),  # original subgoal, penalty -H1 = -1, no bootstrap
+        (0.0, 1.2, 1.2, 1.2, 0.0, True, HG),
+    ]
+    lvl0 = rows(b[level_key(0)])
+    assert [r[-1] for r in lvl0] == [HA, HA, HG, HG]
+    assert lvl0[0] == (0.0, 3.0, 0.6, 0.6, -1.0, False, HA)
+    assert lvl0[2] == (0.0, 1.2, 0.6, 0.6, -1.0, False, HG)  # |0.6 - 1.2| > 0.5
+    assert lvl0[3] == (0.6, 1.2, 0.6, 1.2, 0.0, True, HG)
+
+
+def test_no_penalty_without_subgoal_test():
+    col = make(top=lambda s, g: s + 3.0, H=(2, 1), test_prob=0.0)
+    assert ST not in b_types(col.rollout()[level_key(1)])
+
+
+def b_types(td):
+    return td["transition_type"].tolist()
+
+
+def test_higher_goal_reached_returns_early_without_penalty():
+    # End goal 1.0 is reached at x = 0.6 while level 0 chases subgoal 5.0.
+    col = make(goal=1.0, top=lambda s, g: s + 5.0, H=(3, 3), test_prob=1.0)
+    b = col.rollout()
+    assert b["episodes", "success"].tolist() == [True] and b["episodes", "steps"].tolist() == [1]
+    assert rows(b[level_key(1)]) == [
+        (0.0, 1.0, 0.6, 0.6, 0.0, True, HA),  # missed subgoal -> hindsight 0.6; end goal reached -> r=0
+        (0.0, 0.6, 0.6, 0.6, 0.0, True, HG),
+    ]
+    assert rows(b[level_key(0)])[0] == (0.0, 5.0, 0.6, 0.6, -1.0, False, HA)
+
+
+def test_time_limit_is_never_terminal_and_gives_no_penalty():
+    col = make(top=lambda s, g: s + 3.0, H=(5, 5), test_prob=1.0, max_actions=3)
+    b = col.rollout()
+    assert b["episodes", "steps"].tolist() == [3]
+    lvl1 = b[level_key(1)]
+    assert ST not in b_types(lvl1)  # level 0 stopped by the time limit, not maxed out
+    ha = lvl1[lvl1["transition_type"] == HA]
+    assert not ha["next", "no_bootstrap"].any()
+
+
+def test_two_replay_goals_relabel_every_transition():
+    torch.manual_seed(0)
+    col = make(bottom=lambda s, g: 0.2, top=lambda s, g: s + 10.0, H=(4, 1), goals=2)
+    col.set_seed(3)
+    lvl0 = col.rollout()[level_key(0)]
+    hg = lvl0[lvl0["transition_type"] == HG]
+    assert hg.batch_size[0] == 2 * 4  # 2 goals x all 4 transitions of the sequence
+    achieved = lvl0[lvl0["transition_type"] == HA]["next", "achieved_goal"].reshape(-1)
+    goals = hg["goal"].reshape(2, 4)
+    assert goals[1].tolist() == pytest.approx([achieved[-1].item()] * 4)  # the last index, always
+    assert any(goals[0, 0].item() == pytest.approx(a.item()) for a in achieved)  # a random index
+    # reward 0 exactly where the next state is within threshold of the new goal
+    d = (hg["next", "achieved_goal"] - hg["goal"]).abs().reshape(-1)
+    assert torch.equal(hg["next", "reward"].reshape(-1) == 0, d <= 0.5)
+
+
+def test_test_mode_is_greedy_and_top_level_unlimited():
+    col = make(top=lambda s, g: s + 0.5, bottom=lambda s, g: 0.5, H=(1, 1), max_actions=20)
+    ep = col.evaluate(2)
+    # top has H=1 but is unlimited in test mode: it keeps proposing until the goal 3.0
+    assert ep["success"].tolist() == [True, True]
+    assert ep["steps"].tolist() == [5, 5]  # 0.5 per step; |3 - 2.5| <= 0.5 after 5 steps
+
+
+def test_training_top_level_limited_to_H():
+    col = make(top=lambda s, g: s + 0.5, bottom=lambda s, g: 0.5, H=(1, 1), max_actions=20)
+    ep = col.rollout()["episodes"]
+    assert ep["steps"].tolist() == [1]
+
+
+def test_tau_selects_exploration_policy():
+    col = make(explore=True, tau=1.0)
+    assert col.rollout()["episodes", "explore"].all()
+    col = make(explore=True, tau=0.0)
+    assert not col.rollout()["episodes", "explore"].any()
+
+
+def test_tags_and_dtypes():
+    b = make().rollout()
+    for i in range(2):
+        td = b[level_key(i)]
+        assert td["level"].dtype == torch.int64 and (td["level"] == i).all()
+        assert td["transition_type"].dtype == torch.int64
+        assert td["next", "no_bootstrap"].dtype == torch.bool
+        assert td["observation"].dtype == torch.float32
+        assert td["next", "reward"].shape == (td.batch_size[0], 1)
+
+
+def test_batch_holds_whole_episodes_up_to_frames_per_batch():
+    col = make()
+    col.frames_per_batch = 5
+    b = col.rollout()
+    assert b["episodes"].batch_size[0] == 3  # 2 steps each: 3 episodes >= 5 frames
+    assert b["episodes", "episode"].tolist() == [0, 1, 2]
+
+
+def test_policy_must_be_hierarchy():
+    spec = line_spec()
+    with pytest.raises(TypeError, match="Hierarchy"):
+        HierarchicalCollector(GoalEnv(LineEnv(), spec=spec), torch.nn.Linear(1, 1), frames_per_batch=1)
