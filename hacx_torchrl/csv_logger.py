@@ -15,8 +15,9 @@ class CSVLogger:
     """Appends rows to ``<run_dir>/log.csv``; saves the config as ``<run_dir>/config.json``.
 
     Rows may carry different columns (training rows, evaluation rows); the file's
-    header is the union, rewritten when a new column appears. ``truncate(step)``
-    drops rows logged after a checkpoint so that a resumed run has no duplicates.
+    header is the union, rewritten when a new column appears. ``truncate(rows)``
+    drops rows logged after a checkpoint (which records ``logger.rows``) so that a
+    resumed run has no duplicates and no gap.
 
     Examples:
         >>> import tempfile
@@ -28,11 +29,13 @@ class CSVLogger:
         ['episode', 'success', 'loss_value/level_0']
     """
 
-    def __init__(self, run_dir: str, config: dict[str, Any] | None = None, *, step_key: str = "episode") -> None:
+    def __init__(self, run_dir: str, config: dict[str, Any] | None = None) -> None:
         os.makedirs(run_dir, exist_ok=True)
-        self.run_dir, self.step_key = run_dir, step_key
+        self.run_dir = run_dir
         self.path = os.path.join(run_dir, "log.csv")
-        self._columns: list[str] = list(pd.read_csv(self.path, nrows=0).columns) if os.path.exists(self.path) else []
+        exists = os.path.exists(self.path)
+        self._columns: list[str] = list(pd.read_csv(self.path, nrows=0).columns) if exists else []
+        self.rows = len(self.read()) if exists else 0
         if config is not None:
             with open(os.path.join(run_dir, "config.json"), "w") as f:
                 json.dump(config, f, indent=2, sort_keys=True, default=str)
@@ -48,12 +51,13 @@ class CSVLogger:
         frame = pd.DataFrame([row]).reindex(columns=self._columns)
         write_header = not os.path.exists(self.path)
         frame.to_csv(self.path, mode="a", header=write_header, index=False)
+        self.rows += 1
 
     def read(self) -> pd.DataFrame:
         return pd.read_csv(self.path) if os.path.exists(self.path) else pd.DataFrame(columns=self._columns)
 
-    def truncate(self, step: int) -> None:
-        """Keep only rows with ``step_key <= step`` (used when resuming from a checkpoint)."""
+    def truncate(self, rows: int) -> None:
+        """Keep only the first ``rows`` rows (used when resuming from a checkpoint)."""
         if os.path.exists(self.path):
-            df = self.read()
-            df[df[self.step_key] <= step].to_csv(self.path, index=False)
+            self.read().iloc[:rows].to_csv(self.path, index=False)
+            self.rows = min(self.rows, rows)

@@ -108,7 +108,7 @@ class _Learner:
         return {
             "loss_value": float(loss_value.detach()),
             "loss_actor": float(loss_actor.detach()),
-            "q": float(meta["pred_value"].mean()),
+            "q": float(meta["pred_value"].detach().mean()),
         }
 
     def state_dict(self) -> dict:
@@ -303,7 +303,10 @@ class Trainer:
             "curiosity": [
                 None if c is None else {"model": c.state_dict(), "opt": c.optimizer.state_dict()} for c in self.curiosity
             ],
-            "counters": {"episode": self.episode, "total_steps": self.total_steps, "wall_time": self.wall_time},
+            "counters": {
+                "episode": self.episode, "total_steps": self.total_steps, "wall_time": self.wall_time,
+                "log_rows": self.logger.rows,
+            },
             "rng": {
                 "torch": torch.get_rng_state(),
                 "numpy": _np_state(np.random.get_state()),
@@ -351,7 +354,7 @@ class Trainer:
         task_random = getattr(getattr(self.env.base_env, "task", None), "random", None)
         if rng["task"] is not None and task_random is not None:
             task_random.set_state(_np_unstate(rng["task"]))
-        self.logger.truncate(self.episode - 1)
+        self.logger.truncate(counters["log_rows"])
         return True
 
 

@@ -166,3 +166,40 @@ def test_policy_must_be_hierarchy():
     spec = line_spec()
     with pytest.raises(TypeError, match="Hierarchy"):
         HierarchicalCollector(GoalEnv(LineEnv(), spec=spec), torch.nn.Linear(1, 1), frames_per_batch=1)
+
+
+def _line_env():
+    return GoalEnv(LineEnv(goal=3.0), spec=line_spec(max_actions=20))
+
+
+def test_runs_under_multisync_collector_with_two_workers_and_syncs_weights():
+    from torchrl.collectors import MultiSyncCollector
+
+    from hacx_torchrl import split_batch
+
+    cfg = HierarchyConfig(levels=2, horizon=3, noise=0.0, random_action_prob=0.0, subgoal_test_prob=0.0)
+    agent = Hierarchy(cfg, line_spec(max_actions=20))
+    col = MultiSyncCollector(
+        [_line_env, _line_env], agent, collector_class=HierarchicalCollector, frames_per_batch=40, total_frames=-1
+    )
+    try:
+        it = iter(col)
+        parts = split_batch(next(it))
+        assert len(parts) == 2
+        for p in parts:
+            assert p["collector", "traj_ids"].numel() >= 20  # 40 frames split over 2 workers, whole episodes
+            assert (p[level_key(0)]["level"] == 0).all() and (p[level_key(1)]["level"] == 1).all()
+            assert not (p[level_key(0)]["action"] == 1.0).all()
+        # saturate level 0's actor at +1: after the weight update every primitive action is 1.0
+        with torch.no_grad():
+            out = agent.levels[0].actor.module.net[-1]
+            out.weight.zero_()
+            out.bias.fill_(50.0)
+        col.update_policy_weights_()
+        parts = split_batch(next(it))
+        for p in parts:
+            lvl0 = p[level_key(0)]
+            ha = lvl0[lvl0["transition_type"] == HA]
+            assert (ha["action"] == 1.0).all()
+    finally:
+        col.shutdown()

@@ -1,0 +1,92 @@
+"""Levels and hierarchies: shapes, bounds, the numpy fast path, presets and config errors."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import torch
+
+import hacx_envs
+from hacx_torchrl import GoalActor, Hierarchy, HierarchyConfig, preset
+
+
+def test_actor_respects_bounds_and_offset():
+    actor = GoalActor(obs_dim=3, goal_dim=2, action_low=[0.0, -4.0], action_high=[1.0, 2.0])
+    with torch.no_grad():
+        for p in actor.net.parameters():
+            p.mul_(1000)
+    a = actor(torch.randn(256, 3) * 10, torch.randn(256, 2) * 10)
+    assert (a[:, 0] >= 0).all() and (a[:, 0] <= 1).all() and (a[:, 1] >= -4).all() and (a[:, 1] <= 2).all()
+    assert a[:, 1].min() < -3.9 and a[:, 1].max() > 1.9  # saturates at both ends: tanh * half + offset
+
+
+def test_numpy_snapshot_matches_torch():
+    torch.manual_seed(0)
+    actor = GoalActor(obs_dim=5, goal_dim=3, action_low=[-2] * 4, action_high=[1] * 4)
+    with torch.no_grad():
+        for p in actor.net.parameters():
+            p.normal_()
+    s, g = np.random.randn(5), np.random.randn(3)
+    fast = actor.numpy_snapshot()(s, g)
+    ref = actor(torch.tensor(s, dtype=torch.float32), torch.tensor(g, dtype=torch.float32)).detach().numpy()
+    np.testing.assert_allclose(fast, ref, rtol=1e-4, atol=1e-5)
+
+
+def test_goal_free_actor_ignores_goal():
+    actor = GoalActor(obs_dim=4, goal_dim=0, action_low=[-1, -1], action_high=[1, 1])
+    s = torch.randn(2, 4)
+    torch.testing.assert_close(actor(s, torch.randn(2, 7)), actor(s, None))
+    snap = actor.numpy_snapshot()
+    np.testing.assert_allclose(snap(s[0].numpy().astype(float), np.ones(3)), snap(s[0].numpy().astype(float), None))
+
+
+def test_hierarchy_dims_from_spec():
+    spec = hacx_envs.load("ant", "four_rooms").task.hierarchy_spec
+    agent = Hierarchy(preset("hacx"), spec)
+    assert agent.num_levels == 4
+    assert [lvl.goal_dim for lvl in agent.levels] == [5, 5, 5, 2]
+    assert [lvl.action_dim for lvl in agent.levels] == [8, 5, 5, 5]
+    assert [lvl.has_explorer for lvl in agent.levels] == [False, False, False, True]
+    assert [lvl.noise for lvl in agent.levels] == [0.1, 0.2, 0.3, 0.4]  # grows with the level
+
+
+def test_presets():
+    assert preset("hac").levels == 4 and not preset("hac").explores
+    assert preset("rnd").levels == 1 and preset("rnd").explores
+    assert preset("chac").curious == [True] * 4 and preset("chac").eta == 0.5
+    assert preset("hacx").tau == 0.6
+    spec = hacx_envs.load("point", "reacher").task.hierarchy_spec
+    flat = Hierarchy(preset("rnd"), spec)
+    assert flat.levels[0].q_bound == pytest.approx(50.0)  # 1 / (1 - 0.98) for a flat agent
+
+
+def test_hierarchy_forward_is_greedy_top_down():
+    spec = hacx_envs.load("point", "reacher").task.hierarchy_spec
+    agent = Hierarchy(preset("hac", levels=3), spec)
+    from tensordict import TensorDict
+
+    td = TensorDict({"observation": torch.zeros(4, 4), "desired_goal": torch.ones(4, 2)}, [4])
+    a = agent(td)["action"]
+    assert a.shape == (4, 2) and (a.abs() <= 1).all()
+
+
+@pytest.mark.parametrize(
+    "kwargs, field",
+    [
+        (dict(levels=0), "levels"),
+        (dict(horizon=0), "horizon"),
+        (dict(horizon=[5, 5]), "horizon"),
+        (dict(exploration="bogus"), "exploration"),
+        (dict(exploration=["rnd", "none", "none"]), "exploration"),
+        (dict(tau=1.5), "tau"),
+        (dict(noise=-0.1), "noise"),
+    ],
+)
+def test_config_errors_name_the_field(kwargs, field):
+    with pytest.raises(ValueError, match=field):
+        HierarchyConfig(**{"levels": 3, **kwargs}).validate()
+
+
+def test_unknown_preset():
+    with pytest.raises(ValueError, match="allowed values"):
+        preset("bogus")

@@ -1,0 +1,102 @@
+"""HACLoss: no target networks, hand-computed TD(0) targets, clipping, no-bootstrap rows, gradients."""
+
+from __future__ import annotations
+
+import pytest
+import torch
+from tensordict import TensorDict
+
+from hacx_torchrl import HACLoss, Level
+
+
+def batch(n=6, od=3, gd=2, ad=2, reward=None, nb=None):
+    return TensorDict(
+        {
+            "observation": torch.randn(n, od), "goal": torch.randn(n, gd), "action": torch.rand(n, ad) * 2 - 1,
+            "next": {
+                "observation": torch.randn(n, od), "goal": torch.randn(n, gd),
+                "reward": -torch.ones(n, 1) if reward is None else reward,
+                "no_bootstrap": torch.zeros(n, 1, dtype=torch.bool) if nb is None else nb,
+            },
+        },
+        [n],
+    )
+
+
+@pytest.fixture
+def level():
+    torch.manual_seed(0)
+    return Level(0, obs_dim=3, goal_dim=2, action_low=[-1, -1], action_high=[1, 1], horizon=5)
+
+
+def test_no_target_parameters(level):
+    loss = HACLoss(level.actor, level.critic, q_bound=5)
+    names = [n for n, _ in loss.named_parameters()] + [n for n, _ in loss.named_buffers()]
+    assert not any("target" in n for n in names)
+    # the "target" params the estimator uses are the live ones (same storage)
+    live = {p.data_ptr() for p in level.critic.parameters()}
+    target = list(loss.target_value_network_params.values(True, True))
+    assert target and all(t.data_ptr() in live for t in target)
+
+
+def test_target_matches_hand_computed_td0(level):
+    torch.manual_seed(1)
+    b = batch()
+    loss = HACLoss(level.actor, level.critic, q_bound=5, gamma=0.98)
+    with torch.no_grad():
+        nxt = b["next"]
+        a2 = level.actor.module(nxt["observation"], nxt["goal"])
+        q2 = level.critic.module(nxt["observation"], nxt["goal"], a2)
+    expected = (b["next", "reward"] + 0.98 * q2).clamp(-5, 0).squeeze(-1)
+    torch.testing.assert_close(loss.target(b), expected)
+
+
+def test_no_bootstrap_rows_target_equals_reward(level):
+    nb = torch.tensor([[True], [False], [True], [False], [True], [True]])
+    r = torch.tensor([[0.0], [-1.0], [-5.0], [-1.0], [0.0], [-5.0]])
+    b = batch(reward=r, nb=nb)
+    t = HACLoss(level.actor, level.critic, q_bound=5).target(b)
+    assert t[nb.squeeze(-1)].tolist() == [0.0, -5.0, 0.0, -5.0]
+    assert (t[~nb.squeeze(-1)] < -1.0).all()  # bootstrapped: -1 + 0.98 * Q(s', pi(s')) with Q < 0
+
+
+def test_target_clipped_to_minus_H(level):
+    b = batch(reward=torch.full((6, 1), -7.0))  # below -H on purpose
+    loss = HACLoss(level.actor, level.critic, q_bound=5)
+    t = loss.target(b)
+    assert (t >= -5).all() and (t <= 0).all() and (t == -5).all()
+    unclipped = HACLoss(level.actor, level.critic, q_bound=5, clip_target=False).target(b)
+    assert (unclipped < -7).all()
+
+
+def test_gradients_reach_actor_and_critic(level):
+    loss = HACLoss(level.actor, level.critic, q_bound=5)
+    out = loss(batch())
+    (out["loss_actor"] + out["loss_value"]).backward()
+    assert all(p.grad is not None and p.grad.abs().sum() > 0 for p in level.actor.parameters())
+    assert all(p.grad is not None and p.grad.abs().sum() > 0 for p in level.critic.parameters())
+
+
+def test_actor_loss_does_not_move_critic(level):
+    loss = HACLoss(level.actor, level.critic, q_bound=5)
+    loss_actor, _ = loss.loss_actor(batch())
+    loss_actor.backward()
+    assert all(p.grad is None or p.grad.abs().sum() == 0 for p in level.critic.parameters())
+
+
+def test_initial_q_and_bounds(level):
+    b = batch(n=64)
+    q = level.critic(level.actor(b.clone()))["state_action_value"]
+    assert torch.allclose(q, torch.full_like(q, -0.067), atol=5e-3)
+    big = level.critic.module(torch.randn(64, 3) * 100, torch.randn(64, 2) * 100, torch.randn(64, 2) * 100)
+    assert (big <= 0).all() and (big >= -5).all()
+
+
+def test_bad_input():
+    lvl = Level(0, obs_dim=1, goal_dim=1, action_low=[-1], action_high=[1], horizon=2)
+    with pytest.raises(ValueError, match="q_bound"):
+        HACLoss(lvl.actor, lvl.critic, q_bound=0)
+    with pytest.raises(ValueError, match="gamma"):
+        HACLoss(lvl.actor, lvl.critic, q_bound=2, gamma=1.5)
+    with pytest.raises(ValueError, match="horizon"):
+        Level(0, obs_dim=1, goal_dim=1, action_low=[-1], action_high=[1], horizon=0)
