@@ -331,7 +331,10 @@ class HierarchicalCollector(Collector):
         return stats, trace
 
     def _act(self, i: int, state: np.ndarray, goal: np.ndarray, subgoal_test: bool) -> tuple[np.ndarray, bool]:
-        actor = self._explorer if (self._explore and i == self.k - 1) else self._actors[i]
+        if self._explore and i == self.k - 1:
+            actor, goal = self._explorer, None  # pi_e(s): no goal input
+        else:
+            actor = self._actors[i]
         if self._test or subgoal_test:
             return actor(state, goal), subgoal_test
         rng = self._rng

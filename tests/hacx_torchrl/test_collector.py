@@ -203,3 +203,29 @@ def test_runs_under_multisync_collector_with_two_workers_and_syncs_weights():
             assert (ha["action"] == 1.0).all()
     finally:
         col.shutdown()
+
+
+def test_tau_holds_over_many_episodes():
+    col = make(explore=True, tau=0.6, goal=0.5)  # episodes end after one step: cheap
+    col.set_seed(0)
+    col.frames_per_batch = 2000
+    ep = col.rollout()["episodes"]
+    assert ep.batch_size[0] >= 2000
+    assert abs(ep["explore"].float().mean().item() - 0.6) < 0.04  # ~3.5 sigma at n = 2000
+
+
+def test_exploration_policy_drives_top_level_and_ignores_goal():
+    # pi_e proposes x + 1 whatever the goal; pi_g would propose x - 1
+    col = make(explore=True, tau=1.0, top=lambda s, g: s - 1.0)
+    col.agent.numpy_actors = lambda: (
+        [scripted(lambda s, g: 0.6), scripted(lambda s, g: s - 1.0)],
+        scripted(lambda s, g: (s + 1.0) if g is None else np.nan),
+    )
+    lvl1 = col.rollout()[level_key(1)]
+    ha = lvl1[lvl1["transition_type"] == HA]
+    assert ha["action"].reshape(-1).tolist() == pytest.approx([1.0, 1.6])
+
+
+def test_test_mode_uses_goal_policy_even_with_explorer():
+    col = make(explore=True, tau=1.0)
+    assert not col.evaluate(3)["explore"].any()

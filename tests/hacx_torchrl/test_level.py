@@ -11,6 +11,7 @@ from hacx_torchrl import GoalActor, Hierarchy, HierarchyConfig, preset
 
 
 def test_actor_respects_bounds_and_offset():
+    torch.manual_seed(0)
     actor = GoalActor(obs_dim=3, goal_dim=2, action_low=[0.0, -4.0], action_high=[1.0, 2.0])
     with torch.no_grad():
         for p in actor.net.parameters():

@@ -1,0 +1,109 @@
+"""Geometry of the wall layouts (pure numpy)."""
+
+import numpy as np
+import pytest
+
+from hacx_envs import layouts
+
+
+def _rasterise(boxes: np.ndarray, n_rows: int, n_cols: int, cell: float) -> np.ndarray:
+    """Wall mask of a grid centred on the origin, from boxes (row 0 at the top)."""
+    xs = (np.arange(n_cols) - (n_cols - 1) / 2) * cell
+    ys = ((n_rows - 1) / 2 - np.arange(n_rows)) * cell
+    x, y = np.meshgrid(xs, ys)
+    wall = np.zeros((n_rows, n_cols), bool)
+    for cx, cy, hx, hy in boxes:
+        wall |= (np.abs(x - cx) < hx) & (np.abs(y - cy) < hy)
+    return wall
+
+
+@pytest.mark.parametrize(
+    "rows",
+    [layouts.SPIRAL_ROWS, ("###", "#.#", "###"), ("#..#", "####", ".#..", ".##.")],
+)
+def test_merged_boxes_cover_exactly_the_wall_cells(rows):
+    boxes = layouts.boxes_from_grid(rows, cell=2.0)
+    expected = np.array([[ch == "#" for ch in r] for r in rows])
+    assert np.array_equal(_rasterise(boxes, len(rows), len(rows[0]), 2.0), expected)
+    # Every box is whole cells and no two boxes overlap: their areas add up to the wall area.
+    assert np.isclose(np.sum(4 * boxes[:, 2] * boxes[:, 3]), expected.sum() * 4.0)
+
+
+def test_spiral_is_merged_into_few_boxes():
+    assert len(layouts.spiral_maze().walls) <= 20  # 160 wall cells
+
+
+def test_spiral_corridor_path_is_at_least_300m():
+    maze = layouts.spiral_maze()
+    grid = layouts.occupancy_grid(maze, cell=layouts.SPIRAL_CELL)
+    # The occupancy grid at the maze's cell size is its text grid (outer ring excluded).
+    expected = np.array([[ch == "." for ch in r[1:-1]] for r in layouts.SPIRAL_ROWS[1:-1]])[::-1]
+    assert np.array_equal(grid.free, expected)
+    path = layouts.shortest_path(grid, maze.start.low, maze.goal.high)
+    moves = len(path) - 1
+    assert moves * layouts.SPIRAL_CELL >= 300.0
+    assert np.isclose(layouts.path_length(path), moves * layouts.SPIRAL_CELL)
+    # Goal at the bottom-right corner (the paper's figure), start at the centre.
+    assert np.all(maze.start.contains(np.zeros(2)))
+    assert maze.goal.low[0] > 15 and maze.goal.high[1] < -15
+
+
+def test_open_field_size_and_distance():
+    field = layouts.open_field()
+    side = 2 * field.half_size
+    assert side >= 407.0 and side**2 >= 300 * 23.5**2
+    assert field.start.distance_to(field.goal) >= 300.0
+    assert np.all(field.goal.high <= field.half_size - 5.0)  # inside the walls with margin
+
+
+def test_four_rooms_matches_hac_geometry():
+    rooms = layouts.four_rooms()
+    assert rooms.half_size == 8.0 and len(rooms.walls) == 10
+    for s in (1.0, -1.0):
+        # 3 m doorways at |coord| in [3.5, 6.5] in each arm of the centre cross ...
+        for d in (3.6, 5.0, 6.4):
+            assert rooms.is_free([0.0, s * d]) and rooms.is_free([s * d, 0.0])
+        # ... and walls elsewhere on the cross.
+        for d in (0.0, 2.0, 3.4, 6.6, 7.5):
+            assert not rooms.is_free([0.0, s * d]) and not rooms.is_free([s * d, 0.0])
+    # Start in the bottom-left room, goal in the top-right room.
+    assert np.all(rooms.start.high < -0.5) and np.all(rooms.goal.low > 0.5)
+
+
+@pytest.mark.parametrize("name", sorted(layouts.LAYOUTS))
+def test_start_and_goal_regions_are_free(name):
+    layout = layouts.LAYOUTS[name]()
+    random = np.random.RandomState(0)
+    for _ in range(200):
+        goal = layout.sample_goal(random)
+        start = layout.sample_start(random, goal)
+        assert layout.is_free(goal, margin=1.0) and layout.is_free(start, margin=1.0)
+        assert np.linalg.norm(start - goal) > layout.min_distance
+
+
+def test_reacher_hac_defaults_and_small_variant():
+    cage = layouts.reacher()
+    assert cage.half_size == 11.75 and cage.min_distance == 8.0
+    assert np.allclose(np.sort(np.abs(cage.walls[:, :2]).max(axis=1)), 12.0)
+    assert np.allclose(cage.start.high, 9.5) and np.allclose(cage.goal.low, -9.5)
+    small = layouts.reacher(half_width=3.0, sample_range=2.0, min_distance=1.0)
+    assert small.half_size == 3.0 and np.allclose(small.start.high, 2.0)
+    with pytest.raises(ValueError):
+        layouts.reacher(half_width=3.0, sample_range=4.0)
+    with pytest.raises(ValueError):
+        layouts.reacher(sample_range=2.0, min_distance=6.0)
+
+
+def test_occupancy_grid_indexing():
+    rooms = layouts.four_rooms()
+    grid = layouts.occupancy_grid(rooms, cell=0.5, margin=0.0)
+    assert grid.free.shape == (32, 32)
+    assert grid.extent == (-8.0, 8.0, -8.0, 8.0)
+    iy, ix = grid.index([-5.2, 3.9])
+    assert np.allclose(grid.center(iy, ix), [-5.25, 3.75])
+    assert not grid.free[grid.index([0.0, 0.0])] and grid.free[grid.index([-5.0, -5.0])]
+    inflated = layouts.occupancy_grid(rooms, cell=0.5, margin=0.5)
+    assert inflated.free.sum() < grid.free.sum()
+    with pytest.raises(ValueError, match="unreachable"):
+        blocked = layouts.OccupancyGrid(np.eye(4, dtype=bool), np.zeros(2), 1.0)
+        layouts.shortest_path(blocked, [0.5, 0.5], [3.5, 3.5])
