@@ -1,7 +1,7 @@
 """HAC's hierarchical episode loop as a TorchRL collector.
 
 The loop mirrors the reference ``Layer.train`` recursion (see
-``docs/hac_rules.md``): per-step state lives in numpy arrays and frozen numpy
+``docs/algorithm.md``): per-step state lives in numpy arrays and frozen numpy
 copies of the actors; TensorDicts are built once per batch.
 """
 
@@ -134,7 +134,7 @@ class HierarchicalCollector(Collector):
     :class:`~hacx_torchrl.Hierarchy`; the env is a :class:`~hacx_torchrl.GoalEnv`
     (or a callable returning one).
 
-    Rules (HAC's reference code; ``docs/hac_rules.md``): each level gets at most H
+    Rules (HAC's reference code; ``docs/algorithm.md``): each level gets at most H
     attempts per goal and returns when its own or a higher goal is reached, the
     episode's action limit is hit, or H attempts are spent; hindsight-action
     transitions after every attempt; ``num_replay_goals`` hindsight goals per
@@ -198,6 +198,8 @@ class HierarchicalCollector(Collector):
         self.agent, self.goal_env = agent, env
         self._rng = np.random.default_rng()
         self._episode = 0
+        #: optional ``fn(collector)`` called after every primitive action (rendering, debugging)
+        self.on_step = None
         self._setup_levels()
         self.last_visited = np.zeros((0, env.hierarchy_spec.end_goal.dim))
 
@@ -366,6 +368,8 @@ class HierarchicalCollector(Collector):
                 self._max_level = j
         if status[k - 1]:
             self._success = True
+        if self.on_step is not None:
+            self.on_step(self)
         return state
 
     def _run_level(self, i: int, state: np.ndarray, subgoal_test: bool) -> np.ndarray:

@@ -33,6 +33,7 @@ class TrainerConfig:
 
     Attributes:
         episodes: training-episode budget.
+        max_steps: optional primitive-action budget; training stops at whichever comes first.
         pretrain_episodes: episodes collected before learning starts (HAC four rooms: 30).
         updates: gradient updates per level after each training episode (HAC: 40).
         batch_size: transitions per update, ``min(buffer size, batch_size)`` (HAC: 1024).
@@ -43,10 +44,16 @@ class TrainerConfig:
         checkpoint_every: training episodes between checkpoints (0: only at the end).
         episodes_to_store, max_buffer_size: replay sizes (HAC's formula, capped).
         seed: seeds torch, numpy, the env and the collector.
+        map_resolution: cell size (goal-space units, metres for (x, y)) of the visitation
+            map: the CSV's ``visited_cells`` counts the distinct cells reached so far, and
+            with an RND curriculum ``maps/phase_<k>.npz`` keeps each phase's RND goal map
+            (where states count as "new" when the phase starts) and the states visited
+            during the phase (the paper's Fig. 4).
         progress: show a tqdm bar.
     """
 
     episodes: int = 1000
+    max_steps: int | None = None
     pretrain_episodes: int = 30
     updates: int = 40
     batch_size: int = 1024
@@ -58,6 +65,7 @@ class TrainerConfig:
     episodes_to_store: int = 500
     max_buffer_size: int = 2_000_000
     seed: int = 0
+    map_resolution: float = 1.0
     progress: bool = True
 
     def validate(self) -> TrainerConfig:
@@ -67,8 +75,10 @@ class TrainerConfig:
         for name in ("batch_size", "eval_every", "test_episodes", "episodes_to_store", "max_buffer_size"):
             if getattr(self, name) < 1:
                 raise ValueError(f"TrainerConfig.{name} must be >= 1, got {getattr(self, name)}")
-        if self.lr <= 0:
-            raise ValueError(f"TrainerConfig.lr must be > 0, got {self.lr}")
+        if self.max_steps is not None and self.max_steps < 0:
+            raise ValueError(f"TrainerConfig.max_steps must be >= 0 or None, got {self.max_steps}")
+        if self.lr <= 0 or self.map_resolution <= 0:
+            raise ValueError(f"TrainerConfig.lr and map_resolution must be > 0, got {self.lr}, {self.map_resolution}")
         return self
 
 
@@ -186,6 +196,13 @@ class Trainer:
             for lvl, rb, curious in zip(hierarchy.levels, self.buffers, hc.curious)
         ]
         self.logger = CSVLogger(run_dir, config=run_config)
+        eg = env.hierarchy_spec.end_goal
+        self._map_low = eg.low[:2]
+        shape = tuple(np.maximum(1, np.ceil((eg.high[:2] - eg.low[:2]) / config.map_resolution)).astype(int))
+        self.visits = np.zeros(shape, dtype=np.int64)  # all training episodes
+        self.phase_visits = np.zeros(shape, dtype=np.int64)  # the current RND phase
+        if self.rnd is not None:
+            self._goal_map = self.rnd_goal_map()
         self.episode = 0  # training episodes done
         self.total_steps = 0
         self.wall_time = 0.0
@@ -200,9 +217,9 @@ class Trainer:
     def train(self):
         cfg = self.config
         bar = tqdm(total=cfg.episodes, initial=self.episode, disable=not cfg.progress, desc="train")
-        if self.episode == 0:
+        if self.episode == 0 and self.logger.rows == 0:
             self.evaluate()
-        while self.episode < cfg.episodes:
+        while self.episode < cfg.episodes and (cfg.max_steps is None or self.total_steps < cfg.max_steps):
             t0 = time.perf_counter()
             batch = self.collector.rollout()  # one whole training episode
             self.store(batch)
@@ -219,15 +236,17 @@ class Trainer:
                 "flips": int(ep["flips"].sum()), "explore": bool(ep["explore"].any()),
                 "collect_time": t1 - t0, "learn_time": t2 - t1, "wall_time": self.wall_time, **metrics,
             }
+            row["visited_cells"] = int((self.visits > 0).sum())
             if self.rnd is not None:
                 row["rnd_phase"] = self.rnd.phase
             self.logger.log(row)
             self.episode += 1
             bar.update(1)
-            if self.episode % cfg.eval_every == 0 or self.episode == cfg.episodes:
+            last = self.episode == cfg.episodes or (cfg.max_steps is not None and self.total_steps >= cfg.max_steps)
+            if self.episode % cfg.eval_every == 0 or last:
                 ev = self.evaluate()
                 bar.set_postfix(success=f"{ev['success']:.2f}", dist=f"{ev['closest_distance']:.2f}")
-            if (cfg.checkpoint_every and self.episode % cfg.checkpoint_every == 0) or self.episode == cfg.episodes:
+            if (cfg.checkpoint_every and self.episode % cfg.checkpoint_every == 0) or last:
                 self.save_checkpoint()
         bar.close()
         return self.logger.read()
@@ -240,13 +259,46 @@ class Trainer:
                 td = part[level_key(i)]
                 if td.numel():
                     rb.extend(td)
+            visited = part["visited", "achieved_goal"]
+            cells = self.map_cells(visited.numpy())
+            np.add.at(self.visits, cells, 1)
+            np.add.at(self.phase_visits, cells, 1)
             if self.rnd is not None:
                 td = part[level_key(top)]
                 keep = td["transition_type"] != int(TransitionType.HINDSIGHT_GOAL)
                 if keep.any():
                     self.explore_buffer.extend(td[keep])
-                self.rnd.record(part["visited", "achieved_goal"])
+                self.rnd.record(visited)
+                phase = self.rnd.phase
                 self.rnd.end_episode(part["episodes"].numel())
+                if self.rnd.phase != phase:
+                    self._save_phase_maps(phase)
+
+    def map_cells(self, points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Indices of the visitation-map cells of goal-space points (x, y)."""
+        idx = np.floor((points[:, :2] - self._map_low) / self.config.map_resolution).astype(int)
+        idx = np.clip(idx, 0, np.array(self.visits.shape) - 1)
+        return idx[:, 0], idx[:, 1]
+
+    def rnd_goal_map(self) -> np.ndarray:
+        """Boolean map: which cell centres the RND curriculum counts as "new" now."""
+        res, (nx, ny) = self.config.map_resolution, self.visits.shape
+        xs = self._map_low[0] + res * (np.arange(nx) + 0.5)
+        ys = self._map_low[1] + res * (np.arange(ny) + 0.5)
+        grid = np.stack(np.meshgrid(xs, ys, indexing="ij"), -1).reshape(-1, 2)
+        full = np.zeros((grid.shape[0], self.env.hierarchy_spec.end_goal.dim))
+        full[:, :2] = grid  # other goal dimensions (if any) at 0
+        return self.rnd.is_new(torch.as_tensor(full, dtype=torch.float32)).reshape(nx, ny).numpy()
+
+    def _save_phase_maps(self, phase: int) -> None:
+        os.makedirs(os.path.join(self.run_dir, "maps"), exist_ok=True)
+        np.savez_compressed(
+            os.path.join(self.run_dir, "maps", f"phase_{phase}.npz"),
+            goal_map=self._goal_map, visits=self.phase_visits, low=self._map_low,
+            resolution=self.config.map_resolution, episode=self.episode,
+        )
+        self._goal_map = self.rnd_goal_map()
+        self.phase_visits[:] = 0
 
     def learn(self) -> dict[str, float]:
         cfg, metrics = self.config, {}
@@ -284,7 +336,7 @@ class Trainer:
 
     # ----- checkpoints -----
     def save_checkpoint(self) -> str:
-        """Write ``<run_dir>/checkpoint`` atomically (a temp folder, then a rename)."""
+        """Write ``<run_dir>/checkpoint``: a temp folder, then atomic renames (safe against SIGKILL)."""
         final = os.path.join(self.run_dir, "checkpoint")
         tmp = final + ".tmp"
         shutil.rmtree(tmp, ignore_errors=True)
@@ -303,9 +355,12 @@ class Trainer:
             "curiosity": [
                 None if c is None else {"model": c.state_dict(), "opt": c.optimizer.state_dict()} for c in self.curiosity
             ],
+            "maps": {"visits": torch.from_numpy(self.visits), "phase_visits": torch.from_numpy(self.phase_visits),
+                     "goal_map": torch.from_numpy(self._goal_map) if self.rnd is not None else None},
             "counters": {
                 "episode": self.episode, "total_steps": self.total_steps, "wall_time": self.wall_time,
                 "log_rows": self.logger.rows,
+                "buffer_sizes": [len(rb) for rb in self.buffers],
             },
             "rng": {
                 "torch": torch.get_rng_state(),
@@ -318,14 +373,28 @@ class Trainer:
             },
         }
         torch.save(state, os.path.join(tmp, "state.pt"))
-        shutil.rmtree(final, ignore_errors=True)
+        # Two atomic renames: at every instant `checkpoint` or `checkpoint.old` is complete.
+        old = final + ".old"
+        shutil.rmtree(old, ignore_errors=True)
+        if os.path.isdir(final):
+            os.replace(final, old)
         os.replace(tmp, final)
+        shutil.rmtree(old, ignore_errors=True)
         return final
+
+    @staticmethod
+    def latest_checkpoint(run_dir: str) -> str | None:
+        """The folder of the newest complete checkpoint in ``run_dir``, if any."""
+        for name in ("checkpoint", "checkpoint.old"):
+            path = os.path.join(run_dir, name)
+            if os.path.exists(os.path.join(path, "state.pt")):
+                return path
+        return None
 
     def load_checkpoint(self) -> bool:
         """Restore from ``<run_dir>/checkpoint`` if present; drop CSV rows logged after it."""
-        path = os.path.join(self.run_dir, "checkpoint")
-        if not os.path.isdir(path):
+        path = self.latest_checkpoint(self.run_dir)
+        if path is None:
             return False
         state = torch.load(os.path.join(path, "state.pt"), weights_only=True)
         self.agent.load_state_dict(state["agent"])
@@ -342,6 +411,10 @@ class Trainer:
             if c is not None:
                 c.load_state_dict(sd["model"])
                 c.optimizer.load_state_dict(sd["opt"])
+        self.visits[:] = state["maps"]["visits"].numpy()
+        self.phase_visits[:] = state["maps"]["phase_visits"].numpy()
+        if self.rnd is not None:
+            self._goal_map = state["maps"]["goal_map"].numpy()
         counters = state["counters"]
         self.episode, self.total_steps, self.wall_time = counters["episode"], counters["total_steps"], counters["wall_time"]
         rng = state["rng"]

@@ -1,0 +1,155 @@
+"""The recipes' command line: compose env, hierarchy, RND and trainer for one paper domain.
+
+Each ``recipes/<domain>.py`` calls :func:`main` with its task name; nothing here is
+algorithm code, only composition and input checking (bad input: exit code 2 with a
+message naming the field).
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import json
+import os
+import sys
+from typing import Sequence
+
+import torch
+
+import hacx_envs
+from hacx_torchrl.goal_env import GoalEnv
+from hacx_torchrl.hierarchy import PRESETS, Hierarchy, preset
+from hacx_torchrl.rnd import RNDCurriculum
+from hacx_torchrl.trainer import Trainer, TrainerConfig
+
+__all__ = ["DOMAIN_DEFAULTS", "build_parser", "main", "build_run"]
+
+# Per domain: training episodes (budget), HAC pre-training episodes, and RND phase length.
+# HAC's four rooms ran 1,000+ episodes with 30 pre-training episodes; the long domains'
+# budgets are this project's choice, sized to the 2-core machine.
+DOMAIN_DEFAULTS: dict[str, dict] = {
+    "four_rooms": dict(episodes=1000, pretrain=30, rnd_phase=20),
+    "open_field": dict(episodes=1000, pretrain=30, rnd_phase=20),
+    "spiral_maze": dict(episodes=1000, pretrain=30, rnd_phase=20),
+    "reacher": dict(episodes=1000, pretrain=25, rnd_phase=20),
+}
+
+
+def build_parser(task: str) -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(
+        prog=f"recipes/{task}.py",
+        description=f"Train HACx or a baseline on the {task} domain (the paper's defaults, HAC's where it is silent).",
+    )
+    p.add_argument("--method", default="hacx", choices=sorted(PRESETS), help="algorithm preset (default: hacx)")
+    p.add_argument("--walker", default="ant", choices=["ant", "point"], help="robot (default: ant)")
+    p.add_argument("--seed", type=int, nargs="+", default=[0], help="one or several seeds (default: 0)")
+    p.add_argument("--levels", type=int, default=None, help="number of levels (default: 4; rnd: 1)")
+    p.add_argument("--horizon", type=int, default=10, help="H, attempts per level (default: 10, HAC's)")
+    p.add_argument("--episodes", type=int, default=None, help="training-episode budget")
+    p.add_argument("--steps", type=int, default=None, help="primitive-action budget (stops at whichever comes first)")
+    p.add_argument("--eval-every", type=int, default=100, help="training episodes between evaluations (HAC: 100)")
+    p.add_argument("--test-episodes", type=int, default=50, help="greedy episodes per evaluation (paper: 50)")
+    p.add_argument("--batch-size", type=int, default=1024, help="update batch size (HAC: 1024)")
+    p.add_argument("--updates", type=int, default=40, help="updates per level per episode (HAC: 40)")
+    p.add_argument("--tau", type=float, default=0.6, help="HACx: probability of pi_e per episode (paper: 0.6)")
+    p.add_argument("--rnd-phase", type=int, default=None, help="HACx/rnd: episodes per RND curriculum phase")
+    p.add_argument("--checkpoint-every", type=int, default=50, help="training episodes between checkpoints")
+    p.add_argument("--out", default=None, help="output folder (default: runs/<task>/<walker>_<method>)")
+    p.add_argument("--resume", action="store_true", help="continue the run in --out from its last checkpoint")
+    p.add_argument("--plot", action="store_true", help="write learning-curve and RND-map plots at the end")
+    p.add_argument("--no-progress", action="store_true", help="no tqdm bar")
+    return p
+
+
+def _check(parser: argparse.ArgumentParser, args: argparse.Namespace, task: str) -> None:
+    d = DOMAIN_DEFAULTS[task]
+    if args.levels is None:
+        args.levels = 1 if args.method == "rnd" else 4
+    if args.episodes is None:
+        args.episodes = d["episodes"]
+    if args.rnd_phase is None:
+        args.rnd_phase = d["rnd_phase"]
+    if args.levels < 1:
+        parser.error(f"--levels must be >= 1, got {args.levels}")
+    if args.method == "rnd" and args.levels != 1:
+        parser.error(f"--levels must be 1 for --method rnd (the flat baseline), got {args.levels}")
+    if args.horizon < 1:
+        parser.error(f"--horizon (H) must be >= 1, got {args.horizon}")
+    for name in ("episodes", "steps", "eval_every", "test_episodes", "batch_size", "updates", "rnd_phase"):
+        v = getattr(args, name)
+        if v is not None and v < (0 if name in ("episodes", "steps") else 1):
+            low = 0 if name in ("episodes", "steps") else 1
+            parser.error(f"--{name.replace('_', '-')} must be >= {low}, got {v}")
+    if args.checkpoint_every < 0:
+        parser.error(f"--checkpoint-every must be >= 0, got {args.checkpoint_every}")
+    if not 0.0 <= args.tau <= 1.0:
+        parser.error(f"--tau must be in [0, 1], got {args.tau}")
+    if args.out is None:
+        args.out = os.path.join("runs", task, f"{args.walker}_{args.method}")
+
+
+def run_config(task: str, args: argparse.Namespace, seed: int) -> dict:
+    keys = ("method", "walker", "levels", "horizon", "episodes", "steps", "eval_every", "test_episodes",
+            "batch_size", "updates", "tau", "rnd_phase")
+    return {"task": task, "seed": seed, **{k: getattr(args, k) for k in keys}}
+
+
+def build_run(task: str, args: argparse.Namespace, seed: int, run_dir: str) -> Trainer:
+    """Compose the components of one run (one seed)."""
+    env = GoalEnv(hacx_envs.load(args.walker, task, task_kwargs={"random": seed}))
+    torch.manual_seed(seed)
+    hierarchy = Hierarchy(preset(args.method, levels=args.levels, horizon=args.horizon, tau=args.tau), env.hierarchy_spec)
+    rnd = None
+    if hierarchy.config.explores:
+        eg = env.hierarchy_spec.end_goal
+        rnd = RNDCurriculum(input_low=eg.low, input_high=eg.high, phase_episodes=args.rnd_phase, seed=seed)
+    cfg = TrainerConfig(
+        episodes=args.episodes, max_steps=args.steps, pretrain_episodes=DOMAIN_DEFAULTS[task]["pretrain"],
+        updates=args.updates, batch_size=args.batch_size, eval_every=args.eval_every,
+        test_episodes=args.test_episodes, checkpoint_every=args.checkpoint_every, seed=seed,
+        progress=not args.no_progress,
+    )
+    return Trainer(env, hierarchy, cfg, run_dir=run_dir, rnd=rnd, run_config=run_config(task, args, seed))
+
+
+def _claim(parser: argparse.ArgumentParser, run_dir: str, config: dict, resume: bool) -> None:
+    """Refuse a folder that holds another run; nothing is written before this check."""
+    path = os.path.join(run_dir, "config.json")
+    if not os.path.exists(path):
+        if resume:
+            parser.error(f"--resume: {run_dir} holds no run to resume")
+        if os.path.isdir(run_dir) and os.listdir(run_dir):
+            parser.error(f"--out: {run_dir} is not empty and holds no run of this project; pick another folder")
+        return
+    with open(path) as f:
+        old = json.load(f)
+    if not resume:
+        parser.error(f"--out: {run_dir} already holds a run ({old.get('method')}, seed {old.get('seed')}); "
+                     "pass --resume to continue it or choose another folder")
+    fixed = ("task", "method", "walker", "levels", "horizon", "seed", "tau", "rnd_phase", "batch_size", "updates")
+    changed = {k: (old.get(k), config[k]) for k in fixed if old.get(k) != config[k]}
+    if changed:
+        parser.error(f"--resume: {run_dir} holds another run; differing fields (old, new): {changed}")
+
+
+def main(task: str, argv: Sequence[str] | None = None) -> list[str]:
+    """Parse the command line, train every seed, optionally plot; returns the run folders."""
+    torch.set_num_threads(1)
+    parser = build_parser(task)
+    args = parser.parse_args(argv)
+    _check(parser, args, task)
+    dirs = [args.out if len(args.seed) == 1 else os.path.join(args.out, f"seed_{s}") for s in args.seed]
+    for seed, run_dir in zip(args.seed, dirs):
+        _claim(parser, run_dir, run_config(task, args, seed), args.resume)
+    for seed, run_dir in zip(args.seed, dirs):
+        trainer = build_run(task, args, seed, run_dir)
+        if args.resume and trainer.load_checkpoint():
+            print(f"resumed {run_dir} at episode {trainer.episode}", file=sys.stderr)
+        trainer.train()
+    if args.plot:
+        from hacx_torchrl.figures import plot_learning_curves, plot_rnd_maps
+
+        plot_learning_curves(dirs, os.path.join(args.out, "learning_curves.png"))
+        for run_dir in dirs:
+            plot_rnd_maps(run_dir, os.path.join(run_dir, "rnd_maps.png"))
+    return dirs

@@ -1,0 +1,103 @@
+"""The paper's figures from run folders: learning curves (Fig. 3), RND maps (Fig. 4), a video (Fig. 2)."""
+
+from __future__ import annotations
+
+import glob
+import json
+import os
+from typing import Sequence
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+import pandas as pd  # noqa: E402
+
+__all__ = ["load_runs", "plot_learning_curves", "plot_rnd_maps", "render_episode"]
+
+
+def load_runs(run_dirs: Sequence[str]) -> pd.DataFrame:
+    """Evaluation rows of every run, with its ``method``, ``task``, ``walker`` and ``seed``."""
+    frames = []
+    for d in run_dirs:
+        with open(os.path.join(d, "config.json")) as f:
+            cfg = json.load(f)
+        df = pd.read_csv(os.path.join(d, "log.csv"))
+        df = df[df["kind"] == "eval"].copy()
+        for key in ("method", "task", "walker", "seed"):
+            df[key] = cfg.get(key)
+        df["run"] = d
+        frames.append(df)
+    return pd.concat(frames, ignore_index=True)
+
+
+def plot_learning_curves(run_dirs: Sequence[str], path: str, x: str = "episode") -> str:
+    """Mean +- 1 std over seeds per method of the average closest distance and the success rate."""
+    df = load_runs(run_dirs)
+    fig, axes = plt.subplots(1, 2, figsize=(10, 3.8))
+    for method, g in df.groupby("method"):
+        stats = g.groupby(x)[["closest_distance", "success"]].agg(["mean", "std"]).fillna(0.0)
+        for ax, col in zip(axes, ("closest_distance", "success")):
+            m, s = stats[(col, "mean")], stats[(col, "std")]
+            ax.plot(stats.index, m, label=f"{method} (n={g['seed'].nunique()})")
+            ax.fill_between(stats.index, m - s, m + s, alpha=0.25)
+    task = ", ".join(sorted({f"{w} {t}" for w, t in zip(df["walker"], df["task"])}))
+    axes[0].set(xlabel=x, ylabel="avg closest distance to goal", title=task)
+    axes[1].set(xlabel=x, ylabel="test success rate", ylim=(-0.02, 1.02))
+    axes[0].legend()
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
+
+
+def plot_rnd_maps(run_dir: str, path: str, phases: int = 4) -> str | None:
+    """Per curriculum phase: the RND goal map at its start and the states visited during it."""
+    files = sorted(glob.glob(os.path.join(run_dir, "maps", "phase_*.npz")), key=lambda p: int(p.split("_")[-1][:-4]))
+    if not files:
+        return None
+    files = files[:phases]
+    fig, axes = plt.subplots(len(files), 2, figsize=(6, 3 * len(files)), squeeze=False)
+    for row, f in zip(axes, files):
+        z = np.load(f)
+        res, low = float(z["resolution"]), z["low"]
+        n = z["goal_map"].shape
+        extent = (low[0], low[0] + res * n[0], low[1], low[1] + res * n[1])
+        k = int(f.split("_")[-1][:-4])
+        row[0].imshow(z["goal_map"].T, origin="lower", extent=extent, cmap="Blues", vmin=0, vmax=1)
+        row[0].set_title(f"phase {k}: RND goals (new)")
+        row[1].imshow((z["visits"] > 0).T, origin="lower", extent=extent, cmap="Blues", vmin=0, vmax=1)
+        row[1].set_title(f"phase {k}: states visited")
+    fig.tight_layout()
+    fig.savefig(path, dpi=100)
+    plt.close(fig)
+    return path
+
+
+def render_episode(collector, path: str, *, size: int = 240, camera: str = "top", fps: int = 20, stride: int = 1) -> str:
+    """A greedy test episode as a GIF, each level's current subgoal drawn as a marker.
+
+    ``collector`` is a :class:`~hacx_torchrl.HierarchicalCollector` over a ``hacx_envs``
+    task (markers: ``task.set_markers``).
+    """
+    from PIL import Image
+
+    env = collector.goal_env.base_env
+    frames = []
+
+    def on_step(col) -> None:
+        if col._steps % stride:
+            return
+        goals = col._goals  # goals[i] is level i's current goal; the top one is the end goal
+        subgoals = [g for g in reversed(goals[:-1]) if g is not None]
+        env.task.set_markers(env.physics, goal=goals[-1], subgoals=subgoals)
+        frames.append(Image.fromarray(env.physics.render(size, size, camera_id=camera)))
+
+    collector.on_step = on_step
+    try:
+        collector.evaluate(1)
+    finally:
+        collector.on_step = None
+    frames[0].save(path, save_all=True, append_images=frames[1:], duration=int(1000 / fps), loop=0)
+    return path

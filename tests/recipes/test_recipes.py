@@ -1,0 +1,114 @@
+"""Recipe CLIs: a tiny run of each, bad input (exit code 2, nothing written), resume after SIGKILL."""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+
+import pandas as pd
+import pytest
+import torch
+
+ROOT = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
+TINY = ["--walker", "point", "--levels", "2", "--horizon", "5", "--eval-every", "2", "--test-episodes", "1",
+        "--batch-size", "32", "--updates", "2", "--no-progress"]
+
+
+def run(script, *args, timeout=240):
+    env = {**os.environ, "OMP_NUM_THREADS": "1"}
+    return subprocess.run([sys.executable, os.path.join(ROOT, "recipes", script), *args], capture_output=True,
+                          text=True, timeout=timeout, env=env, cwd=ROOT)
+
+
+@pytest.mark.parametrize("task", ["four_rooms", "open_field", "spiral_maze", "reacher"])
+def test_each_recipe_runs_a_tiny_budget(tmp_path, task):
+    method = {"four_rooms": "hac", "open_field": "hacx", "spiral_maze": "chac", "reacher": "rnd"}[task]
+    args = [*TINY, "--method", method, "--episodes", "2", "--out", str(tmp_path / "run")]
+    if method == "rnd":
+        args[args.index("--levels") + 1] = "1"
+    out = run(f"{task}.py", *args, "--plot")
+    assert out.returncode == 0, out.stderr[-2000:]
+    df = pd.read_csv(tmp_path / "run" / "log.csv")
+    assert df[df["kind"] == "train"]["episode"].tolist() == [0, 1]
+    assert (tmp_path / "run" / "learning_curves.png").stat().st_size > 1000
+    with open(tmp_path / "run" / "config.json") as f:
+        assert json.load(f)["method"] == method
+
+
+@pytest.mark.parametrize(
+    "args, message",
+    [
+        (["--method", "bogus"], "--method: invalid choice"),
+        (["--walker", "spider"], "--walker: invalid choice"),
+        (["--levels", "0"], "--levels must be >= 1"),
+        (["--horizon", "0"], "--horizon (H) must be >= 1"),
+        (["--episodes", "-5"], "--episodes must be >= 0"),
+        (["--steps", "-1"], "--steps must be >= 0"),
+        (["--method", "rnd", "--levels", "3"], "--levels must be 1 for --method rnd"),
+    ],
+)
+def test_bad_input_exit_code_2_and_nothing_written(tmp_path, args, message):
+    out = run("reacher.py", *args, "--out", str(tmp_path / "run"))
+    assert out.returncode == 2 and message in out.stderr
+    assert not (tmp_path / "run").exists()
+
+
+def test_out_folder_holding_another_run_is_refused(tmp_path):
+    first = run("reacher.py", *TINY, "--episodes", "1", "--out", str(tmp_path / "run"))
+    assert first.returncode == 0, first.stderr[-2000:]
+    before = (tmp_path / "run" / "log.csv").read_bytes()
+    again = run("reacher.py", *TINY, "--episodes", "1", "--method", "hac", "--out", str(tmp_path / "run"))
+    assert again.returncode == 2 and "already holds a run" in again.stderr
+    other = run("reacher.py", *TINY, "--episodes", "1", "--method", "hac", "--out", str(tmp_path / "run"), "--resume")
+    assert other.returncode == 2 and "differing fields" in other.stderr
+    assert (tmp_path / "run" / "log.csv").read_bytes() == before
+    (tmp_path / "junk").mkdir()
+    (tmp_path / "junk" / "notes.txt").write_text("mine")
+    junk = run("reacher.py", *TINY, "--out", str(tmp_path / "junk"))
+    assert junk.returncode == 2 and "not empty" in junk.stderr
+
+
+def test_resume_after_sigkill(tmp_path):
+    out = tmp_path / "run"
+    args = [*TINY, "--method", "hacx", "--episodes", "40", "--checkpoint-every", "3", "--out", str(out)]
+    env = {**os.environ, "OMP_NUM_THREADS": "1"}
+    proc = subprocess.Popen([sys.executable, os.path.join(ROOT, "recipes", "reacher.py"), *args], cwd=ROOT, env=env,
+                            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    from hacx_torchrl import Trainer
+
+    deadline = time.time() + 180
+    while time.time() < deadline and not (Trainer.latest_checkpoint(str(out)) and _train_rows(out) >= 8):
+        time.sleep(0.2)
+    proc.send_signal(signal.SIGKILL)
+    proc.wait()
+    ckpt = Trainer.latest_checkpoint(str(out))
+    assert ckpt is not None, "no checkpoint before the kill"
+    saved = torch.load(os.path.join(ckpt, "state.pt"), weights_only=True)["counters"]
+    assert 0 < saved["episode"] < 40
+
+    from hacx_torchrl.experiment import build_parser, build_run, _check
+
+    parser = build_parser("reacher")
+    ns = parser.parse_args(args)
+    _check(parser, ns, "reacher")
+    trainer = build_run("reacher", ns, 0, str(out))
+    assert trainer.load_checkpoint()
+    assert [len(rb) for rb in trainer.buffers] == saved["buffer_sizes"]
+    assert trainer.episode == saved["episode"] and trainer.logger.rows == saved["log_rows"]
+
+    resumed = run("reacher.py", *args, "--resume")
+    assert resumed.returncode == 0, resumed.stderr[-2000:]
+    df = pd.read_csv(out / "log.csv")
+    assert df[df["kind"] == "train"]["episode"].tolist() == list(range(40))  # no gap, no duplicate
+    assert df[df["kind"] == "eval"]["episode"].tolist() == list(range(0, 41, 2))
+
+
+def _train_rows(out) -> int:
+    try:
+        return int((pd.read_csv(out / "log.csv")["kind"] == "train").sum())
+    except Exception:
+        return 0
