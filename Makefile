@@ -37,8 +37,14 @@ test: $(STAMP)
 test-fast: $(STAMP)
 	OMP_NUM_THREADS=1 $(PY) -m pytest -q -ra -m "not learning" tests
 
+# A short HACx demo (~3 minutes on 2 cores): 3-level HACx on the point four rooms; the
+# folder is the demo's own and is replaced on each `make run`.
+RUN_DIR ?= runs/make_run
 run: $(STAMP)
-	OMP_NUM_THREADS=1 $(PY) recipes/spiral_maze.py --walker point --method hacx --episodes 300 --out runs/make_run --plot
+	rm -rf $(RUN_DIR)
+	OMP_NUM_THREADS=1 $(PY) recipes/four_rooms.py --walker point --method hacx --levels 3 --episodes 150 \
+	  --batch-size 256 --eval-every 25 --test-episodes 20 --out $(RUN_DIR) --plot
+	@echo "CSV: $(RUN_DIR)/log.csv  plot: $(RUN_DIR)/learning_curves.png"
 
 bench: $(STAMP)
 	$(PY) benchmarks/env_step.py
