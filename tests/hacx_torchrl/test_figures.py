@@ -1,0 +1,36 @@
+"""Figures: RND phase maps from a run folder, and a GIF with subgoal markers."""
+
+from __future__ import annotations
+
+import os
+
+import numpy as np
+import pytest
+
+import hacx_envs
+from hacx_torchrl import GoalEnv, HierarchicalCollector, Hierarchy, preset
+from hacx_torchrl.figures import plot_rnd_maps, render_episode
+
+
+def test_plot_rnd_maps(tmp_path):
+    (tmp_path / "maps").mkdir()
+    for k in range(3):
+        np.savez(tmp_path / "maps" / f"phase_{k}.npz", goal_map=np.eye(8, dtype=bool), visits=np.ones((8, 8)),
+                 low=np.array([-4.0, -4.0]), resolution=1.0, episode=k)
+    out = plot_rnd_maps(str(tmp_path), str(tmp_path / "maps.png"))
+    assert out and os.path.getsize(out) > 1000
+    assert plot_rnd_maps(str(tmp_path / "none"), str(tmp_path / "x.png")) is None
+
+
+def test_render_episode_gif_shows_markers(tmp_path):
+    if os.environ.get("MUJOCO_GL") not in ("egl", "osmesa"):
+        pytest.skip("headless rendering needs MUJOCO_GL=egl or osmesa (set by the Makefile)")
+    from PIL import Image
+
+    env = GoalEnv(hacx_envs.load("point", "reacher", task_kwargs={"random": 0, "max_actions": 12}))
+    col = HierarchicalCollector(env, Hierarchy(preset("hac", levels=3, horizon=2), env.hierarchy_spec), frames_per_batch=1)
+    path = render_episode(col, str(tmp_path / "ep.gif"), size=64, stride=3)
+    gif = Image.open(path)
+    assert gif.n_frames == 4  # 12 actions, every 3rd
+    assert np.asarray(gif.convert("RGB")).std() > 1  # not blank
+    assert col.on_step is None
