@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import types
 from typing import Any, Callable
 
 import numpy as np
@@ -80,9 +81,8 @@ class GoalEnv(EnvBase):
         self._goal_fn = goal_fn
         self._rng = np.random.default_rng()
         self._gym_seed: int | None = None
-        self._goal = np.zeros(spec.end_goal.dim)
-        self._state = np.zeros(spec.state_dim)
-        self._steps = 0
+        # Per-step state in a plain object: attribute writes on an nn.Module (EnvBase) cost ~10 us.
+        self._now = types.SimpleNamespace(state=np.zeros(spec.state_dim), goal=np.zeros(spec.end_goal.dim), steps=0)
         self._make_specs()
 
     # ----- numpy fast path (used by HierarchicalCollector) -----
@@ -94,11 +94,11 @@ class GoalEnv(EnvBase):
             kw = {} if self._gym_seed is None else {"seed": self._gym_seed}
             self._gym_seed = None
             raw, _ = self.base_env.reset(**kw)
-        self._raw = raw
-        self._state = np.asarray(self._state_fn(raw), dtype=np.float64)
-        self._goal = np.asarray(self._read_goal(raw), dtype=np.float64)
-        self._steps = 0
-        return self._state, self._goal
+        now = self._now
+        now.state = np.asarray(self._state_fn(raw), dtype=np.float64)
+        now.goal = np.asarray(self._read_goal(raw), dtype=np.float64)
+        now.steps = 0
+        return now.state, now.goal
 
     def step_numpy(self, action: np.ndarray) -> np.ndarray:
         """Apply one primitive action; return the next state (float64)."""
@@ -106,13 +106,14 @@ class GoalEnv(EnvBase):
             raw = self.base_env.step(action).observation
         else:
             raw = self.base_env.step(action)[0]
-        self._state = np.asarray(self._state_fn(raw), dtype=np.float64)
-        self._steps += 1
-        return self._state
+        now = self._now
+        now.state = np.asarray(self._state_fn(raw), dtype=np.float64)
+        now.steps += 1
+        return now.state
 
     @property
     def goal(self) -> np.ndarray:
-        return self._goal
+        return self._now.goal
 
     @property
     def flips(self) -> int:
@@ -158,11 +159,12 @@ class GoalEnv(EnvBase):
         )
 
     def _obs_td(self) -> dict[str, torch.Tensor]:
-        achieved = self.hierarchy_spec.project_end_goal(self._state)
+        now = self._now
+        achieved = self.hierarchy_spec.project_end_goal(now.state)
         f32 = torch.float32
         return {
-            "observation": torch.as_tensor(self._state, dtype=f32, device=self.device),
-            "desired_goal": torch.as_tensor(self._goal, dtype=f32, device=self.device),
+            "observation": torch.as_tensor(now.state, dtype=f32, device=self.device),
+            "desired_goal": torch.as_tensor(now.goal, dtype=f32, device=self.device),
             "achieved_goal": torch.as_tensor(achieved, dtype=f32, device=self.device),
         }
 
@@ -177,9 +179,9 @@ class GoalEnv(EnvBase):
 
     def _step(self, tensordict: TensorDictBase) -> TensorDictBase:
         self.step_numpy(tensordict.get("action").detach().cpu().numpy().astype(np.float64))
-        spec = self.hierarchy_spec
-        success = bool(spec.end_goal.achieved(self._goal, spec.project_end_goal(self._state)))
-        truncated = (not success) and self._steps >= spec.max_actions
+        spec, now = self.hierarchy_spec, self._now
+        success = bool(spec.end_goal.achieved(now.goal, spec.project_end_goal(now.state)))
+        truncated = (not success) and now.steps >= spec.max_actions
         b = lambda x: torch.tensor([x], dtype=torch.bool, device=self.device)  # noqa: E731
         return TensorDict(
             {

@@ -1,0 +1,47 @@
+"""Summarise finished (or partial) runs under a folder: a markdown table and learning-curve plots.
+
+Example:
+    python recipes/summarize_results.py runs/results --figures docs/results
+"""
+
+import argparse
+import glob
+import os
+
+import pandas as pd
+
+from hacx_torchrl.figures import load_runs, plot_learning_curves
+
+if __name__ == "__main__":
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p.add_argument("root", help="folder of <group>/<method>/seed_<k> run folders")
+    p.add_argument("--figures", required=True, help="folder for one PNG per group")
+    args = p.parse_args()
+    os.makedirs(args.figures, exist_ok=True)
+    rows = []
+    for group in sorted(glob.glob(os.path.join(args.root, "*"))):
+        dirs = sorted(d for d in glob.glob(os.path.join(group, "*", "seed_*")) if os.path.exists(os.path.join(d, "log.csv")))
+        if not dirs:
+            continue
+        name = os.path.basename(group)
+        plot_learning_curves(dirs, os.path.join(args.figures, f"{name}.png"))
+        evals = load_runs(dirs)
+        for method, g in evals.groupby("method"):
+            last = g.sort_values("episode").groupby("run").tail(1)
+            logs = {d: pd.read_csv(os.path.join(d, "log.csv")) for d in last["run"]}
+            wall = [df["wall_time"].max() for df in logs.values()]
+            rows.append({
+                "domain": name, "method": method, "seeds": len(last),
+                "episodes": "/".join(str(int(e)) for e in last["episode"]),
+                "steps (k)": round(last["total_steps"].mean() / 1e3, 1),
+                "success": f"{last['success'].mean():.2f} ± {last['success'].std(ddof=0):.2f}",
+                "closest distance (m)": f"{last['closest_distance'].mean():.2f} ± {last['closest_distance'].std(ddof=0):.2f}",
+                "best success": f"{g.groupby('run')['success'].max().mean():.2f}",
+                "wall time / run (min)": round(sum(wall) / len(wall) / 60, 1),
+            })
+    if not rows:
+        p.error(f"root: no run folders under {args.root}")
+    cols = list(rows[0])
+    print("| " + " | ".join(cols) + " |\n|" + "---|" * len(cols))
+    for r in rows:
+        print("| " + " | ".join(str(r[c]) for c in cols) + " |")
