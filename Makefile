@@ -31,11 +31,13 @@ $(STAMP): pyproject.toml
 	$(PY) -m pip install -q -e ".[dev]"
 	touch $(STAMP)
 
+# The suite plus every docstring example of the package (doctests).
+TEST_PATHS := tests hacx_torchrl envs --doctest-modules
 test: $(STAMP)
-	OMP_NUM_THREADS=1 $(PY) -m pytest -q -ra tests
+	OMP_NUM_THREADS=1 $(PY) -m pytest -q -ra $(TEST_PATHS)
 
 test-fast: $(STAMP)
-	OMP_NUM_THREADS=1 $(PY) -m pytest -q -ra -m "not learning" tests
+	OMP_NUM_THREADS=1 $(PY) -m pytest -q -ra -m "not learning" $(TEST_PATHS)
 
 # A short HACx demo (~3 minutes on 2 cores): 3-level HACx on the point four rooms; the
 # folder is the demo's own and is replaced on each `make run`.

@@ -10,6 +10,7 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import json
+import logging
 import os
 import sys
 from typing import Sequence
@@ -135,6 +136,7 @@ def _claim(parser: argparse.ArgumentParser, run_dir: str, config: dict, resume: 
 def main(task: str, argv: Sequence[str] | None = None) -> list[str]:
     """Parse the command line, train every seed, optionally plot; returns the run folders."""
     torch.set_num_threads(1)
+    logging.getLogger("torchrl").setLevel(logging.WARNING)  # no INFO line per replay storage
     parser = build_parser(task)
     args = parser.parse_args(argv)
     _check(parser, args, task)

@@ -150,8 +150,8 @@ class Trainer:
         >>> cfg = TrainerConfig(episodes=3, pretrain_episodes=1, updates=2, batch_size=32,
         ...                     eval_every=3, test_episodes=1, progress=False)
         >>> log = Trainer(env, agent, cfg, run_dir=tempfile.mkdtemp()).train()
-        >>> int(log["episode"].max())
-        2
+        >>> log[log["kind"] == "train"]["episode"].tolist()
+        [0, 1, 2]
     """
 
     def __init__(
