@@ -115,19 +115,18 @@ def project_end_goal(state: np.ndarray) -> np.ndarray:
     return np.array(np.asarray(state)[..., :2])
 
 
+_SUBGOAL_INDEX = np.array([0, 1, 2, 15, 16])  # x, y, z, vx, vy (qvel starts at 15)
+_SUBGOAL_LOW = np.array([-np.inf, -np.inf, -np.inf, -SUBGOAL_V_MAX, -SUBGOAL_V_MAX])
+_SUBGOAL_HIGH = np.array([np.inf, np.inf, SUBGOAL_Z_MAX, SUBGOAL_V_MAX, SUBGOAL_V_MAX])
+
+
 def project_subgoal(state: np.ndarray) -> np.ndarray:
-    """HAC's subgoal projection: (x, y, min(z, 1), clip(vx, +-3), clip(vy, +-3)); qvel starts at 15."""
-    s = np.asarray(state)
-    return np.stack(
-        (
-            s[..., 0],
-            s[..., 1],
-            np.minimum(s[..., 2], SUBGOAL_Z_MAX),
-            np.clip(s[..., 15], -SUBGOAL_V_MAX, SUBGOAL_V_MAX),
-            np.clip(s[..., 16], -SUBGOAL_V_MAX, SUBGOAL_V_MAX),
-        ),
-        axis=-1,
-    )
+    """HAC's subgoal projection: (x, y, min(z, 1), clip(vx, +-3), clip(vy, +-3)) of states (..., 29).
+
+    z is only clipped above (HAC). One gather and one clip: this runs after every
+    primitive action in the collector.
+    """
+    return np.clip(np.asarray(state)[..., _SUBGOAL_INDEX], _SUBGOAL_LOW, _SUBGOAL_HIGH)
 
 
 def hierarchy_spec(

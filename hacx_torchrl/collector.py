@@ -7,6 +7,7 @@ copies of the actors; TensorDicts are built once per batch.
 
 from __future__ import annotations
 
+import math
 from typing import Any, Iterator
 
 import numpy as np
@@ -308,6 +309,7 @@ class HierarchicalCollector(Collector):
         state, end_goal = self.goal_env.reset_numpy()
         self._goals = [None] * k
         self._goals[k - 1] = np.asarray(end_goal, dtype=np.float64)
+        self._subgoals = np.full((k - 1, self.agent.task_spec.subgoal.dim), np.inf)  # goals of levels < top
         self._status = [False] * k
         self._max_level = -1
         self._maxed = [False] * k
@@ -350,23 +352,27 @@ class HierarchicalCollector(Collector):
     def _step(self, action: np.ndarray) -> np.ndarray:
         state = self.goal_env.step_numpy(action)
         self._steps += 1
-        k, goals, status = self.k, self._goals, self._status
+        k, status = self.k, self._status
         pe = self.proj_end(state)
         self._trace[self._steps] = pe
-        d = float(np.linalg.norm(pe - goals[k - 1]))
+        diff = pe - self._goals[k - 1]
+        d = math.sqrt(float(diff @ diff))
         if d < self._closest:
             self._closest = d
-        self._proj = [None] * k
-        self._max_level = -1
-        ps = self.proj_sub(state) if k > 1 else None
-        for j in range(k):
-            p = pe if j == k - 1 else ps
-            self._proj[j] = p
-            ok = bool((np.abs(goals[j] - p) <= self.threshold[j]).all())
-            status[j] = ok
-            if ok:
-                self._max_level = j
-        if status[k - 1]:
+        top_ok = bool((np.abs(diff) <= self.threshold[k - 1]).all())
+        self._max_level = k - 1 if top_ok else -1
+        status[k - 1] = top_ok
+        if k > 1:
+            # all lower levels' goals live in the subgoal space: one vectorised test
+            ps = self.proj_sub(state)
+            ok = (np.abs(self._subgoals - ps) <= self.threshold[0]).all(axis=1).tolist()
+            status[: k - 1] = ok
+            if not top_ok and True in ok:
+                self._max_level = k - 2 - ok[::-1].index(True)
+            self._proj = [ps] * (k - 1) + [pe]
+        else:
+            self._proj = [pe]
+        if top_ok:
             self._success = True
         if self.on_step is not None:
             self.on_step(self)
@@ -385,6 +391,7 @@ class HierarchicalCollector(Collector):
             action, next_test = self._act(i, state, goal, subgoal_test)
             if i > 0:
                 self._goals[i - 1] = action
+                self._subgoals[i - 1] = action
                 next_state = self._run_level(i - 1, state, next_test)
             else:
                 next_state = self._step(action)
