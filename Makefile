@@ -51,6 +51,7 @@ run: $(STAMP)
 bench: $(STAMP)
 	$(PY) benchmarks/env_step.py
 	$(PY) benchmarks/collector_throughput.py
+	$(PY) benchmarks/update_throughput.py
 
 clean:
 	rm -rf $(VENV) *.egg-info

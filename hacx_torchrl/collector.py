@@ -302,7 +302,12 @@ class HierarchicalCollector(Collector):
         if not test:
             for i, store in enumerate(self._stores):
                 out[level_key(i)] = store.pop_tensordict(i)
-        return TensorDict(out, batch_size=[])
+        out = TensorDict(out, batch_size=[])
+        if self.worker_idx is not None:
+            # In a worker process: one storage instead of ~50 tensors, each of which would
+            # otherwise cross the process boundary with its own file-descriptor handshake.
+            out = out.consolidate()
+        return out
 
     def _run_episode(self, test: bool) -> tuple[dict, tuple[np.ndarray, np.ndarray]]:
         k = self.k
