@@ -623,7 +623,8 @@ class _Profiled:
         wall0, cpu0 = self._t0
         acc = dict(self._acc, rollout_wall=time.perf_counter() - wall0, rollout_cpu=time.thread_time() - cpu0)
         self._acc.clear()
-        batch.set("bench", torch.tensor([acc.get(k, 0.0) for k in _BENCH_KEYS], dtype=torch.float64))
+        # batches from worker processes arrive consolidated, hence locked
+        batch.unlock_().set("bench", torch.tensor([acc.get(k, 0.0) for k in _BENCH_KEYS], dtype=torch.float64))
 
 
 class ProfiledHierarchicalCollector(_Profiled, HierarchicalCollector):
