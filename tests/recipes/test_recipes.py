@@ -112,3 +112,11 @@ def _train_rows(out) -> int:
         return int((pd.read_csv(out / "log.csv")["kind"] == "train").sum())
     except Exception:
         return 0
+
+
+def test_custom_point_mass_composition_example(tmp_path):
+    out = run("custom_point_mass.py", "--episodes", "2", "--out", str(tmp_path / "pm"))
+    assert out.returncode == 0, out.stderr[-2000:]
+    df = pd.read_csv(tmp_path / "pm" / "log.csv")
+    assert df[df["kind"] == "train"]["episode"].tolist() == [0, 1]
+    assert "rnd_phase" in df.columns  # the user's top level carries pi_e and the RND curriculum
