@@ -202,7 +202,6 @@ class HierarchicalCollector(Collector):
         #: optional ``fn(collector)`` called after every primitive action (rendering, debugging)
         self.on_step = None
         self._setup_levels()
-        self.last_visited = np.zeros((0, env.hierarchy_spec.end_goal.dim))
 
     # ----- configuration, precomputed once -----
     def _setup_levels(self) -> None:
@@ -278,7 +277,6 @@ class HierarchicalCollector(Collector):
             steps += stats["steps"]
         visited_goals = np.concatenate([v[0] for v in visited])
         visited_ep = torch.from_numpy(np.concatenate([v[1] for v in visited]))
-        self.last_visited = visited_goals
         # one id per primitive action, so that torchrl's frame counts are actions
         traj = torch.cat([torch.full((e["steps"],), e["episode"], dtype=torch.int64) for e in episodes])
         out = {
