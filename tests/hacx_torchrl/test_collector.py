@@ -229,3 +229,16 @@ def test_exploration_policy_drives_top_level_and_ignores_goal():
 def test_test_mode_uses_goal_policy_even_with_explorer():
     col = make(explore=True, tau=1.0)
     assert not col.evaluate(3)["explore"].any()
+
+
+def test_penalty_is_minus_H_of_the_testing_level():
+    # H1 = 2, so the penalty (-2) differs from the ordinary -1; both attempts miss and are penalised.
+    col = make(top=lambda s, g: s + 3.0, H=(2, 2), test_prob=1.0)
+    assert rows(col.rollout()[level_key(1)]) == [
+        (0.0, 3.0, 1.2, 1.2, -1.0, False, HA),
+        (0.0, 3.0, 3.0, 1.2, -2.0, True, ST),
+        (1.2, 3.0, 2.4, 2.4, -1.0, False, HA),
+        (1.2, 3.0, 4.2, 2.4, -2.0, True, ST),
+        (0.0, 2.4, 1.2, 1.2, -1.0, False, HG),
+        (1.2, 2.4, 2.4, 2.4, 0.0, True, HG),
+    ]
