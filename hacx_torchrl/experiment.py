@@ -45,7 +45,8 @@ def build_parser(task: str) -> argparse.ArgumentParser:
     p.add_argument("--walker", default="ant", choices=["ant", "point"], help="robot (default: ant)")
     p.add_argument("--seed", type=int, nargs="+", default=[0], help="one or several seeds (default: 0)")
     p.add_argument("--levels", type=int, default=None, help="number of levels (default: 4; rnd: 1)")
-    p.add_argument("--horizon", type=int, default=10, help="H, attempts per level (default: 10, HAC's)")
+    p.add_argument("--horizon", type=int, default=10,
+                   help="H, attempts per level (default: 10, HAC's; a 1-level agent uses the episode's action limit)")
     p.add_argument("--episodes", type=int, default=None, help="training-episode budget")
     p.add_argument("--steps", type=int, default=None, help="primitive-action budget (stops at whichever comes first)")
     p.add_argument("--eval-every", type=int, default=100, help="training episodes between evaluations (HAC: 100)")
@@ -99,7 +100,10 @@ def build_run(task: str, args: argparse.Namespace, seed: int, run_dir: str) -> T
     """Compose the components of one run (one seed)."""
     env = GoalEnv(hacx_envs.load(args.walker, task, task_kwargs={"random": seed}))
     torch.manual_seed(seed)
-    hierarchy = Hierarchy(preset(args.method, levels=args.levels, horizon=args.horizon, tau=args.tau), env.hierarchy_spec)
+    # A one-level agent's only level runs the whole episode: its H is the episode's action
+    # limit (as in the flat baseline of the HAC code), not the per-level H of a hierarchy.
+    horizon = args.horizon if args.levels > 1 else env.hierarchy_spec.max_actions
+    hierarchy = Hierarchy(preset(args.method, levels=args.levels, horizon=horizon, tau=args.tau), env.hierarchy_spec)
     rnd = None
     if hierarchy.config.explores:
         eg = env.hierarchy_spec.end_goal

@@ -37,6 +37,9 @@ def test_each_recipe_runs_a_tiny_budget(tmp_path, task):
     assert (tmp_path / "run" / "learning_curves.png").stat().st_size > 1000
     with open(tmp_path / "run" / "config.json") as f:
         assert json.load(f)["method"] == method
+    if method == "rnd":  # the flat agent's single level runs the whole episode, not H = 5 actions
+        steps = df[df["kind"] == "train"]["steps"]
+        assert (steps > 5).all(), steps.tolist()
 
 
 @pytest.mark.parametrize(
