@@ -25,7 +25,9 @@ class HierarchyConfig:
 
     Attributes:
         levels: number of levels k (>= 1).
-        horizon: H per level (an int for all levels, or one per level, bottom first).
+        horizon: H per level (an int for all levels, or one per level, bottom first). A
+            one-level agent's level runs the whole episode in training only up to H actions:
+            give it ``horizon=spec.max_actions`` (the recipes do).
         noise: Gaussian action noise std as a fraction of each level's half-range,
             per level or one for all. HAC: 0.2 everywhere. HACx only says "higher
             variance at higher levels": its preset's growth is this project's choice.
