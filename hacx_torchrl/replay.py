@@ -10,7 +10,7 @@ from torchrl.data.replay_buffers import RandomSampler
 
 from hacx_torchrl.hierarchy import Hierarchy
 
-__all__ = ["hac_buffer_size", "make_replay_buffers"]
+__all__ = ["hac_buffer_size", "make_replay_buffer", "make_replay_buffers"]
 
 
 def hac_buffer_size(
@@ -67,11 +67,13 @@ def make_replay_buffers(
         ]
     if len(sizes) != len(horizons) or any(s < 1 for s in sizes):
         raise ValueError(f"make_replay_buffers: sizes must be {len(horizons)} positive ints, got {sizes}")
-    return [
-        TensorDictReplayBuffer(
-            storage=LazyTensorStorage(int(s), device=torch.device("cpu")),
-            sampler=RandomSampler(),
-            batch_size=batch_size,
-        )
-        for s in sizes
-    ]
+    return [make_replay_buffer(s, batch_size=batch_size) for s in sizes]
+
+
+def make_replay_buffer(size: int, *, batch_size: int | None = None) -> TensorDictReplayBuffer:
+    """One level's buffer: lazy CPU storage of ``size`` rows, uniform sampling with replacement."""
+    return TensorDictReplayBuffer(
+        storage=LazyTensorStorage(int(size), device=torch.device("cpu")),
+        sampler=RandomSampler(),
+        batch_size=batch_size,
+    )

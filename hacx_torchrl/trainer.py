@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import ast
 import dataclasses
 import os
 import random
@@ -20,7 +21,7 @@ from hacx_torchrl.curiosity import CuriosityReward
 from hacx_torchrl.goal_env import GoalEnv
 from hacx_torchrl.hierarchy import Hierarchy
 from hacx_torchrl.loss import HACLoss
-from hacx_torchrl.replay import make_replay_buffers
+from hacx_torchrl.replay import make_replay_buffer, make_replay_buffers
 from hacx_torchrl.rnd import RNDCurriculum
 from hacx_torchrl.transition import TransitionType
 
@@ -187,9 +188,8 @@ class Trainer:
         if self.rnd is not None:
             self.explorer = _Learner(top.explore_actor, top.explore_critic, q_bound=top.q_bound, gamma=hc.gamma,
                                      lr=config.lr, clip_target=True)
-            self.explore_buffer = make_replay_buffers(
-                hierarchy, sizes=[self.buffers[-1].storage.max_size] * hierarchy.num_levels
-            )[-1]
+            # pi_e's rows are a subset of the top level's: the same capacity
+            self.explore_buffer = make_replay_buffer(self.buffers[-1].storage.max_size)
         self.curiosity = [
             CuriosityReward(hierarchy.task_spec.state_dim, lvl.action_dim, eta=hc.eta, lr=config.lr,
                             err_list_size=rb.storage.max_size) if curious else None
@@ -443,6 +443,5 @@ def _np_unstate(state: list) -> tuple:
 
 
 def _literal(text: str):
-    import ast
-
+    # python/numpy Generator states are saved as their repr (plain literals: weights_only-safe)
     return ast.literal_eval(text)
