@@ -310,9 +310,8 @@ class HierarchicalCollector(Collector):
     def _run_episode(self, test: bool) -> tuple[dict, tuple[np.ndarray, np.ndarray]]:
         k = self.k
         state, end_goal = self.goal_env.reset_numpy()
-        self._goals = [None] * k
-        self._goals[k - 1] = np.asarray(end_goal, dtype=np.float64)
-        self._subgoals = np.full((k - 1, self.agent.task_spec.subgoal.dim), np.inf)  # goals of levels < top
+        self._end_goal = np.asarray(end_goal, dtype=np.float64)  # the top level's goal
+        self._subgoals = np.full((k - 1, self.agent.task_spec.subgoal.dim), np.inf)  # levels < top: row i is level i's
         self._status = [False] * k
         self._max_level = -1
         self._maxed = [False] * k
@@ -320,9 +319,9 @@ class HierarchicalCollector(Collector):
         self._success = False
         self._test = test
         self._explore = (not test) and self._explorer is not None and self._rng.random() < self.tau
-        self._trace = np.empty((self.max_actions + 1, self._goals[k - 1].shape[0]))
+        self._trace = np.empty((self.max_actions + 1, self._end_goal.shape[0]))
         self._trace[0] = self.proj_end(state)
-        self._closest = float(np.linalg.norm(self._trace[0] - self._goals[k - 1]))
+        self._closest = float(np.linalg.norm(self._trace[0] - self._end_goal))
         self._run_level(k - 1, state, subgoal_test=False)
         n = self._steps + 1
         stats = dict(
@@ -358,7 +357,7 @@ class HierarchicalCollector(Collector):
         k, status = self.k, self._status
         pe = self.proj_end(state)
         self._trace[self._steps] = pe
-        diff = pe - self._goals[k - 1]
+        diff = pe - self._end_goal
         d = math.sqrt(float(diff @ diff))
         if d < self._closest:
             self._closest = d
@@ -384,7 +383,7 @@ class HierarchicalCollector(Collector):
     def _run_level(self, i: int, state: np.ndarray, subgoal_test: bool) -> np.ndarray:
         k, top, test = self.k, i == self.k - 1, self._test
         self._maxed[i] = False
-        goal = self._goals[i]
+        goal = self._end_goal if top else self._subgoals[i]  # constant while this level runs
         seq = self._seqs[i]
         seq.n = 0
         store = self._stores[i]
@@ -393,7 +392,6 @@ class HierarchicalCollector(Collector):
         while True:
             action, next_test = self._act(i, state, goal, subgoal_test)
             if i > 0:
-                self._goals[i - 1] = action
                 self._subgoals[i - 1] = action
                 next_state = self._run_level(i - 1, state, next_test)
             else:

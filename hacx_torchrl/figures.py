@@ -89,9 +89,8 @@ def render_episode(collector, path: str, *, size: int = 240, camera: str = "top"
     def on_step(col) -> None:
         if col._steps % stride:
             return
-        goals = col._goals  # goals[i] is level i's current goal; the top one is the end goal
-        subgoals = [g for g in reversed(goals[:-1]) if g is not None]
-        env.task.set_markers(env.physics, goal=goals[-1], subgoals=subgoals)
+        # row i of _subgoals is level i's current goal; markers go top level first
+        env.task.set_markers(env.physics, goal=col._end_goal, subgoals=list(col._subgoals[::-1]))
         frames.append(Image.fromarray(env.physics.render(size, size, camera_id=camera)))
 
     collector.on_step = on_step
