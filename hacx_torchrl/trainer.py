@@ -142,6 +142,13 @@ class Trainer:
     and the average closest distance to the goal (the paper's metric). One CSV row per
     training episode and per evaluation, checkpoints with everything needed to resume.
 
+    Per-level columns: ``loss_value/<level>``, ``loss_actor/<level>`` and ``q/<level>``
+    (means over the episode's updates; a ``loss_actor`` pinned at ``H`` means the actor
+    sits where its critic says every subgoal fails). With RND: ``rnd_phase`` and
+    ``new_frac/explore``, the share of pi_e's sampled rows that reached a "new" state
+    under the current phase, pi_e's only positive signal (near 0: pi_e learns nothing
+    but avoiding subgoal-test penalties).
+
     Examples:
         >>> import tempfile, hacx_envs
         >>> from hacx_torchrl import GoalEnv, Hierarchy, preset
@@ -319,7 +326,9 @@ class Trainer:
             acc = []
             for _ in range(cfg.updates):
                 batch = exploration_batch(self.explore_buffer.sample(min(len(self.explore_buffer), cfg.batch_size)), self.rnd)
-                acc.append(self.explorer.update(batch))
+                # share of sampled rows that reached a "new" state: pi_e's only positive signal
+                new = float((batch.get(("next", "reward")) == 0).float().mean())
+                acc.append({**self.explorer.update(batch), "new_frac": new})
             for key in acc[0]:
                 metrics[f"{key}/explore"] = float(np.mean([a[key] for a in acc]))
         return metrics

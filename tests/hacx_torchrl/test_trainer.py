@@ -86,3 +86,10 @@ def test_bad_config():
         TrainerConfig(episodes=-1).validate()
     with pytest.raises(ValueError, match="batch_size"):
         TrainerConfig(batch_size=0).validate()
+
+
+def test_exploration_metrics_logged(tmp_path):
+    log = make_trainer(tmp_path, "hacx").train()
+    new = log.loc[log["kind"] == "train", "new_frac/explore"].dropna()
+    assert len(new) > 0 and ((new >= 0) & (new <= 1)).all()
+    assert {"loss_value/explore", "q/explore", "rnd_phase"} <= set(log.columns)
