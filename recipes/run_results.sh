@@ -4,7 +4,7 @@
 #   bash recipes/run_results.sh point   # point twins: 4 methods x 3 seeds, four rooms and spiral maze
 #   bash recipes/run_results.sh ant-hac # ant four rooms, HAC (4 levels), 1,000 episodes
 #   bash recipes/run_results.sh ant-hacx
-#   bash recipes/run_results.sh ant3-hac  # the same with 3 levels (HAC's published ant configuration)
+#   SEEDS="0 1" bash recipes/run_results.sh ant3-hac  # 3 levels (HAC's published ant configuration)
 #   bash recipes/run_results.sh ant3-hacx
 set -u
 cd "$(dirname "$0")/.."
@@ -35,7 +35,10 @@ case "${1:-point}" in
       --seed 0 --episodes 1000 --eval-every 100 --test-episodes 50 --checkpoint-every 25 ;;
   ant3-hac|ant3-hacx)
     method=${1#ant3-}
-    run "runs/results/ant_four_rooms_3_levels/${method}/seed_0" recipes/four_rooms.py --walker ant --method "$method" \
-      --levels 3 --seed 0 --episodes 1000 --eval-every 100 --test-episodes 50 --checkpoint-every 25 ;;
+    for seed in ${SEEDS:-0}; do
+      run "runs/results/ant_four_rooms_3_levels/${method}/seed_${seed}" recipes/four_rooms.py --walker ant \
+        --method "$method" --levels 3 --seed "$seed" --episodes 1000 --eval-every 100 --test-episodes 50 \
+        --checkpoint-every 25
+    done ;;
   *) echo "usage: $0 {point|ant-hac|ant-hacx|ant3-hac|ant3-hacx}" >&2; exit 2 ;;
 esac

@@ -30,6 +30,8 @@ if __name__ == "__main__":
             last = g.sort_values("episode").groupby("run").tail(1)
             logs = {d: pd.read_csv(os.path.join(d, "log.csv")) for d in last["run"]}
             wall = [df["wall_time"].max() for df in logs.values()]
+            # distinct 1 m cells visited in all training episodes so far (the exploration measure)
+            cells = [df.loc[df["kind"] == "train", "visited_cells"].max() for df in logs.values()]
             rows.append({
                 "domain": name, "method": method, "seeds": len(last),
                 "episodes": "/".join(str(int(e)) for e in last["episode"]),
@@ -37,6 +39,7 @@ if __name__ == "__main__":
                 "success": f"{last['success'].mean():.2f} ± {last['success'].std(ddof=0):.2f}",
                 "closest distance (m)": f"{last['closest_distance'].mean():.2f} ± {last['closest_distance'].std(ddof=0):.2f}",
                 "best success": f"{g.groupby('run')['success'].max().mean():.2f}",
+                "visited cells": f"{pd.Series(cells).mean():.0f} ± {pd.Series(cells).std(ddof=0):.0f}",
                 "wall time / run (min)": round(sum(wall) / len(wall) / 60, 1),
             })
     if not rows:
