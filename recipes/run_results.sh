@@ -1,7 +1,7 @@
 #!/usr/bin/env bash
 # The runs behind docs/results.md. Re-running continues every unfinished run from its
 # checkpoint (--resume) and skips finished ones, so it can span several sessions.
-#   bash recipes/run_results.sh point   # point twins: 4 methods x 3 seeds, every domain (TASKS=... for some)
+#   bash recipes/run_results.sh point   # point twins: 4 methods x 3 seeds, every domain (TASKS=, METHODS= for some)
 #   bash recipes/run_results.sh ant-hac # ant four rooms, HAC (4 levels), 1,000 episodes
 #   bash recipes/run_results.sh ant-hacx
 #   SEEDS="0 1" bash recipes/run_results.sh ant3-hac  # 3 levels (HAC's published ant configuration)
@@ -21,7 +21,7 @@ run() {  # run OUT ARGS...: start, or resume, a run
 case "${1:-point}" in
   point)
     for task in ${TASKS:-four_rooms spiral_maze reacher open_field}; do
-      for method in hacx hac rnd chac; do
+      for method in ${METHODS:-hacx hac rnd chac}; do
         for seed in 0 1 2; do
           run "runs/results/point_${task}/${method}/seed_${seed}" recipes/${task}.py --walker point \
             --method "$method" --seed "$seed" --episodes 150 --batch-size 256 --eval-every 25 --test-episodes 50 \
