@@ -6,6 +6,7 @@
 #   bash recipes/run_results.sh ant-hacx
 #   SEEDS="0 1" bash recipes/run_results.sh ant3-hac  # 3 levels (HAC's published ant configuration)
 #   bash recipes/run_results.sh ant3-hacx
+#   bash recipes/run_results.sh ant2-hac  # 2 levels, H = 27 (HAC's official four-rooms configuration)
 set -u
 cd "$(dirname "$0")/.."
 PY=${PY:-.venv/bin/python}
@@ -40,5 +41,12 @@ case "${1:-point}" in
         --method "$method" --levels 3 --seed "$seed" --episodes 1000 --eval-every 100 --test-episodes 50 \
         --checkpoint-every 25
     done ;;
-  *) echo "usage: $0 {point|ant-hac|ant-hacx|ant3-hac|ant3-hacx}" >&2; exit 2 ;;
+  ant2-hac|ant2-hacx)  # HAC's official ant four-rooms configuration: 2 levels, H = 27
+    method=${1#ant2-}
+    for seed in ${SEEDS:-0}; do
+      run "runs/results/ant_four_rooms_2_levels/${method}/seed_${seed}" recipes/four_rooms.py --walker ant \
+        --method "$method" --levels 2 --horizon 27 --seed "$seed" --episodes 1000 --eval-every 100 \
+        --test-episodes 50 --checkpoint-every 25
+    done ;;
+  *) echo "usage: $0 {point|ant-hac|ant-hacx|ant2-hac|ant2-hacx|ant3-hac|ant3-hacx}" >&2; exit 2 ;;
 esac
