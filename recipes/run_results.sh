@@ -19,6 +19,15 @@ run() {  # run OUT ARGS...: start, or resume, a run
   "$PY" "$@" --out "$out" $flag --no-progress
 }
 
+ant_four_rooms() {  # ant_four_rooms GROUP METHOD LEVELS H: ant four rooms, 1,000 episodes, seeds $SEEDS (0)
+  local group=$1 method=$2 levels=$3 horizon=$4 seed
+  for seed in ${SEEDS:-0}; do
+    run "runs/results/${group}/${method}/seed_${seed}" recipes/four_rooms.py --walker ant --method "$method" \
+      --levels "$levels" --horizon "$horizon" --seed "$seed" --episodes 1000 --eval-every 100 \
+      --test-episodes 50 --checkpoint-every 25
+  done
+}
+
 case "${1:-point}" in
   point)
     for task in ${TASKS:-four_rooms spiral_maze reacher open_field}; do
@@ -30,23 +39,8 @@ case "${1:-point}" in
         done
       done
     done ;;
-  ant-hac|ant-hacx)
-    method=${1#ant-}
-    run "runs/results/ant_four_rooms/${method}/seed_0" recipes/four_rooms.py --walker ant --method "$method" \
-      --seed 0 --episodes 1000 --eval-every 100 --test-episodes 50 --checkpoint-every 25 ;;
-  ant3-hac|ant3-hacx)
-    method=${1#ant3-}
-    for seed in ${SEEDS:-0}; do
-      run "runs/results/ant_four_rooms_3_levels/${method}/seed_${seed}" recipes/four_rooms.py --walker ant \
-        --method "$method" --levels 3 --seed "$seed" --episodes 1000 --eval-every 100 --test-episodes 50 \
-        --checkpoint-every 25
-    done ;;
-  ant2-hac|ant2-hacx)  # HAC's official ant four-rooms configuration: 2 levels, H = 27
-    method=${1#ant2-}
-    for seed in ${SEEDS:-0}; do
-      run "runs/results/ant_four_rooms_2_levels/${method}/seed_${seed}" recipes/four_rooms.py --walker ant \
-        --method "$method" --levels 2 --horizon 27 --seed "$seed" --episodes 1000 --eval-every 100 \
-        --test-episodes 50 --checkpoint-every 25
-    done ;;
+  ant-hac|ant-hacx) ant_four_rooms ant_four_rooms "${1#ant-}" 4 10 ;;  # the paper's 4 levels
+  ant3-hac|ant3-hacx) ant_four_rooms ant_four_rooms_3_levels "${1#ant3-}" 3 10 ;;  # HAC's published 3 levels
+  ant2-hac|ant2-hacx) ant_four_rooms ant_four_rooms_2_levels "${1#ant2-}" 2 27 ;;  # HAC's official 2 levels
   *) echo "usage: $0 {point|ant-hac|ant-hacx|ant2-hac|ant2-hacx|ant3-hac|ant3-hacx}" >&2; exit 2 ;;
 esac
