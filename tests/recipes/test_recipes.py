@@ -123,3 +123,26 @@ def test_custom_point_mass_composition_example(tmp_path):
     df = pd.read_csv(tmp_path / "pm" / "log.csv")
     assert df[df["kind"] == "train"]["episode"].tolist() == [0, 1]
     assert "rnd_phase" in df.columns  # the user's top level carries pi_e and the RND curriculum
+
+
+def test_summarize_results_table(tmp_path):
+    # two seeds of one method, hand-written logs: the table row is their mean +- std
+    for seed, (succ, dist, cells) in enumerate([(0.5, 2.0, 10), (1.0, 4.0, 30)]):
+        d = tmp_path / "root" / "point_reacher" / "hac" / f"seed_{seed}"
+        d.mkdir(parents=True)
+        (d / "config.json").write_text(json.dumps({"method": "hac", "task": "reacher", "walker": "point", "seed": seed}))
+        pd.DataFrame([
+            {"episode": 0, "kind": "eval", "total_steps": 0, "success": 0.0, "closest_distance": 9.0, "wall_time": 0.0},
+            {"episode": 0, "kind": "train", "total_steps": 100, "success": 0.0, "closest_distance": 9.0,
+             "wall_time": 60.0, "visited_cells": cells - 5},
+            {"episode": 1, "kind": "train", "total_steps": 200, "success": 0.0, "closest_distance": 9.0,
+             "wall_time": 120.0, "visited_cells": cells},
+            {"episode": 2, "kind": "eval", "total_steps": 200, "success": succ, "closest_distance": dist,
+             "wall_time": 120.0},
+        ]).to_csv(d / "log.csv", index=False)
+    out = subprocess.run([sys.executable, os.path.join(ROOT, "recipes", "summarize_results.py"), str(tmp_path / "root"),
+                          "--figures", str(tmp_path / "fig")], capture_output=True, text=True, timeout=120, cwd=ROOT)
+    assert out.returncode == 0, out.stderr[-2000:]
+    row = [line for line in out.stdout.splitlines() if line.startswith("| point_reacher")]
+    assert row == ["| point_reacher | hac | 2 | 2/2 | 0.2 | 0.75 ± 0.25 | 3.00 ± 1.00 | 0.75 | 20 ± 10 | 2.0 |"], out.stdout
+    assert (tmp_path / "fig" / "point_reacher.png").stat().st_size > 1000
