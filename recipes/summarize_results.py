@@ -12,6 +12,12 @@ import pandas as pd
 
 from hacx_torchrl.figures import load_runs, plot_learning_curves
 
+
+def mean_std(values: pd.Series, digits: int) -> str:
+    """``mean ± std`` over seeds (population std: a seed set, not a sample)."""
+    return f"{values.mean():.{digits}f} ± {values.std(ddof=0):.{digits}f}"
+
+
 if __name__ == "__main__":
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("root", help="folder of <group>/<method>/seed_<k> run folders")
@@ -36,10 +42,10 @@ if __name__ == "__main__":
                 "domain": name, "method": method, "seeds": len(last),
                 "episodes": "/".join(str(int(e)) for e in last["episode"]),
                 "steps (k)": round(last["total_steps"].mean() / 1e3, 1),
-                "success": f"{last['success'].mean():.2f} ± {last['success'].std(ddof=0):.2f}",
-                "closest distance (m)": f"{last['closest_distance'].mean():.2f} ± {last['closest_distance'].std(ddof=0):.2f}",
+                "success": mean_std(last["success"], 2),
+                "closest distance (m)": mean_std(last["closest_distance"], 2),
                 "best success": f"{g.groupby('run')['success'].max().mean():.2f}",
-                "visited cells": f"{pd.Series(cells).mean():.0f} ± {pd.Series(cells).std(ddof=0):.0f}",
+                "visited cells": mean_std(pd.Series(cells), 0),
                 "wall time / run (min)": round(sum(wall) / len(wall) / 60, 1),
             })
     if not rows:

@@ -13,10 +13,10 @@ from hacx_torchrl import GoalEnv, Hierarchy, Trainer, TrainerConfig, exploration
 from hacx_torchrl import TransitionType
 
 
-def make_trainer(run_dir, method="hacx", episodes=6, checkpoint_every=3):
+def make_trainer(run_dir, method="hacx", episodes=6, checkpoint_every=3, phase_episodes=2, **preset_overrides):
     torch.manual_seed(0)
     env = GoalEnv(hacx_envs.load("point", "reacher", task_kwargs={"random": 0}))
-    agent = Hierarchy(preset(method, levels=2, horizon=5), env.hierarchy_spec)
+    agent = Hierarchy(preset(method, levels=2, horizon=5, **preset_overrides), env.hierarchy_spec)
     cfg = TrainerConfig(
         episodes=episodes, pretrain_episodes=1, updates=2, batch_size=32, min_buffer=10, eval_every=3,
         test_episodes=2, checkpoint_every=checkpoint_every, max_buffer_size=5000, progress=False, seed=0,
@@ -24,7 +24,8 @@ def make_trainer(run_dir, method="hacx", episodes=6, checkpoint_every=3):
     rnd = None
     if agent.config.explores:
         spec = env.hierarchy_spec.end_goal
-        rnd = RNDCurriculum(input_low=spec.low, input_high=spec.high, phase_episodes=2, update_steps=5, seed=0)
+        rnd = RNDCurriculum(input_low=spec.low, input_high=spec.high, phase_episodes=phase_episodes, update_steps=5,
+                            seed=0)
     return Trainer(env, agent, cfg, run_dir=str(run_dir), rnd=rnd)
 
 
@@ -98,13 +99,7 @@ def test_exploration_metrics_logged(tmp_path):
 def test_new_frac_is_one_before_the_first_rnd_update(tmp_path):
     # Phase 0 (no RND update yet): every state is new, and without subgoal testing there
     # are no penalty rows, so every sampled pi_e row has reward 0.
-    torch.manual_seed(0)
-    env = GoalEnv(hacx_envs.load("point", "reacher", task_kwargs={"random": 0}))
-    agent = Hierarchy(preset("hacx", levels=2, horizon=5, subgoal_test_prob=0.0), env.hierarchy_spec)
-    spec = env.hierarchy_spec.end_goal
-    rnd = RNDCurriculum(input_low=spec.low, input_high=spec.high, phase_episodes=100, seed=0)
-    cfg = TrainerConfig(episodes=5, pretrain_episodes=1, updates=2, batch_size=32, min_buffer=5, eval_every=5,
-                        test_episodes=1, checkpoint_every=0, max_buffer_size=5000, progress=False, seed=0)
-    log = Trainer(env, agent, cfg, run_dir=str(tmp_path), rnd=rnd).train()
+    trainer = make_trainer(tmp_path, "hacx", phase_episodes=100, subgoal_test_prob=0.0)
+    log = trainer.train()
     new = log.loc[log["kind"] == "train", "new_frac/explore"].dropna()
-    assert len(new) > 0 and (new == 1.0).all() and rnd.phase == 0
+    assert len(new) > 0 and (new == 1.0).all() and trainer.rnd.phase == 0
