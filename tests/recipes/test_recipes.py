@@ -40,6 +40,11 @@ def test_each_recipe_runs_a_tiny_budget(tmp_path, task):
     if method == "rnd":  # the flat agent's single level runs the whole episode, not H = 5 actions
         steps = df[df["kind"] == "train"]["steps"]
         assert (steps > 5).all(), steps.tolist()
+    if method == "hac":  # the diagnostics of the saved run: one row per level, then the greedy reach
+        diag = run("diagnose.py", str(tmp_path / "run"), "--samples", "64", "--trials", "1", "--distances", "1")
+        assert diag.returncode == 0, diag.stderr[-2000:]
+        lines = diag.stdout.splitlines()
+        assert [ln.split()[0] for ln in lines[2:4]] == ["0", "1"] and "d = 1 m: progress" in lines[-1], diag.stdout
 
 
 @pytest.mark.parametrize(

@@ -1,0 +1,182 @@
+"""Probes of a training hierarchy: why a level does (not) learn.
+
+Each probe reads a sample of a level's replay buffer (or drives the env with a greedy
+level) and returns plain numbers; ``recipes/diagnose.py`` prints them for a saved run.
+They measure the failure modes documented in ``docs/results.md`` ("Why the ant runs
+fail"): hindsight goals that are already met where the transition starts (they reward
+every action), a critic that barely depends on the action, an actor pinned at its
+bounds, and a bottom level that does not move towards its subgoals.
+"""
+
+from __future__ import annotations
+
+from typing import Callable, Sequence
+
+import numpy as np
+import torch
+from tensordict import TensorDictBase
+
+from hacx_envs.goal_spec import GoalSpace
+from hacx_torchrl.goal_env import GoalEnv
+from hacx_torchrl.hierarchy import Hierarchy
+from hacx_torchrl.transition import TransitionType
+
+__all__ = ["level_goal_space", "hindsight_goal_stats", "actor_saturation", "q_action_spread", "greedy_reach"]
+
+
+def _check_index(agent: Hierarchy, index: int) -> None:
+    if not 0 <= index < agent.num_levels:
+        raise ValueError(f"diagnostics: level index must be in [0, {agent.num_levels - 1}], got {index}")
+
+
+def level_goal_space(agent: Hierarchy, index: int) -> tuple[GoalSpace, Callable[[np.ndarray], np.ndarray]]:
+    """The space level ``index``'s goals live in and the state projection onto it.
+
+    The top level's goals are end goals, every other level's are subgoals.
+    """
+    _check_index(agent, index)
+    spec = agent.task_spec
+    if index == agent.num_levels - 1:
+        return spec.end_goal, spec.project_end_goal
+    return spec.subgoal, spec.project_subgoal
+
+
+def hindsight_goal_stats(agent: Hierarchy, index: int, batch: TensorDictBase) -> dict[str, float]:
+    """How informative level ``index``'s hindsight-goal rows are.
+
+    Args:
+        agent: the hierarchy the rows were collected for.
+        index: the level.
+        batch: the level's transitions (e.g. a replay-buffer sample).
+
+    Returns:
+        ``hindsight_goal_share``: share of the rows that are hindsight-goal rows;
+        ``reached_share``: of those, the share with reward 0 (goal reached at the
+        next state); ``met_at_start_share``: of those, the share whose goal was
+        already met by the transition's *start* state, which reward any action
+        (on the ant's bottom level: 83-89 % after hundreds of episodes). NaN where
+        there are no hindsight-goal rows.
+    """
+    space, project = level_goal_space(agent, index)
+    hg = (batch.get("transition_type") == int(TransitionType.HINDSIGHT_GOAL)).numpy()
+    n = int(hg.sum())
+    out = {"hindsight_goal_share": n / max(len(hg), 1), "reached_share": float("nan"), "met_at_start_share": float("nan")}
+    if n:
+        goal = batch.get("goal").numpy()[hg]
+        start = project(batch.get("observation").numpy()[hg].astype(np.float64))
+        out["reached_share"] = float((batch.get(("next", "reward")).numpy()[hg, 0] == 0).mean())
+        out["met_at_start_share"] = float(space.achieved(goal, start).mean())
+    return out
+
+
+def _inputs(level, batch: TensorDictBase, explore: bool) -> tuple[torch.Tensor, ...]:
+    obs = batch.get("observation")
+    return (obs,) if explore else (obs, batch.get("goal"))
+
+
+@torch.no_grad()
+def actor_saturation(agent: Hierarchy, index: int, batch: TensorDictBase, *, tol: float = 0.01,
+                     explore: bool = False) -> float:
+    """Share of level ``index``'s greedy action components within ``tol`` of a bound.
+
+    ``tol`` is a fraction of each dimension's half-range. A tanh actor near 1.0 here
+    has stopped learning (its gradient vanishes). ``explore=True`` probes pi_e.
+    """
+    _check_index(agent, index)
+    if not 0 < tol < 1:
+        raise ValueError(f"actor_saturation: tol must be in (0, 1), got {tol}")
+    level = agent.levels[index]
+    actor = _pick(level, explore, "explore_actor", "actor").module
+    action = actor(*_inputs(level, batch, explore))
+    half = (level.action_high - level.action_low) / 2
+    edge = torch.minimum(action - level.action_low, level.action_high - action)
+    return float((edge <= tol * half).float().mean())
+
+
+@torch.no_grad()
+def q_action_spread(agent: Hierarchy, index: int, batch: TensorDictBase, *, num_actions: int = 16,
+                    explore: bool = False, generator: torch.Generator | None = None) -> dict[str, float]:
+    """How much level ``index``'s critic depends on the action.
+
+    For every state of ``batch``, Q is evaluated at ``num_actions`` uniform random
+    actions within the level's bounds.
+
+    Returns:
+        ``q_mean``: mean Q over states and actions; ``q_action_std``: the std of Q over
+        the actions, averaged over states (close to 0: the critic gives the actor no
+        direction); ``q_greedy``: mean Q of the actor's own actions.
+    """
+    _check_index(agent, index)
+    if num_actions < 2:
+        raise ValueError(f"q_action_spread: num_actions must be >= 2, got {num_actions}")
+    level = agent.levels[index]
+    actor = _pick(level, explore, "explore_actor", "actor").module
+    critic = _pick(level, explore, "explore_critic", "critic").module
+    inputs = _inputs(level, batch, explore)
+    n = inputs[0].shape[0]
+    low, high = level.action_low, level.action_high
+    u = torch.rand(num_actions, n, low.numel(), generator=generator)
+    actions = low + u * (high - low)
+    rep = [x.expand(num_actions, *x.shape) for x in inputs]
+    q = critic(*rep, actions).squeeze(-1)  # [num_actions, n]
+    return {
+        "q_mean": float(q.mean()),
+        "q_action_std": float(q.std(0).mean()),
+        "q_greedy": float(critic(*inputs, actor(*inputs)).mean()),
+    }
+
+
+def _pick(level, explore: bool, explore_name: str, name: str):
+    if not explore:
+        return getattr(level, name)
+    module = getattr(level, explore_name)
+    if module is None:
+        raise ValueError(f"diagnostics: level {level.index} has no exploration head (explore=True)")
+    return module
+
+
+def greedy_reach(env: GoalEnv, agent: Hierarchy, offsets: Sequence[Sequence[float]], *, trials: int = 1,
+                 max_actions: int | None = None) -> list[dict[str, float]]:
+    """Drive the greedy bottom level towards subgoals placed at ``offsets`` from the start.
+
+    After each reset the subgoal is the start state's projection onto level 0's goal
+    space with its first ``len(offset)`` coordinates (the position) shifted by the
+    offset; the other coordinates (ant: height and velocities) stay the start's.
+    Level 0 then acts greedily for at most ``max_actions`` actions (default: its H).
+
+    Returns:
+        one dict per offset, averaged over ``trials`` resets: ``start_distance`` and
+        ``final_distance`` (position part, metres), ``progress`` (their difference:
+        how far the level got towards the subgoal) and ``reached`` (share of trials in
+        which the subgoal was achieved).
+    """
+    if trials < 1:
+        raise ValueError(f"greedy_reach: trials must be >= 1, got {trials}")
+    space, project = level_goal_space(agent, 0)
+    actor = agent.levels[0].actor.module.numpy_snapshot()
+    steps = agent.levels[0].horizon if max_actions is None else int(max_actions)
+    if steps < 1:
+        raise ValueError(f"greedy_reach: max_actions must be >= 1, got {max_actions}")
+    results = []
+    for offset in offsets:
+        offset = np.asarray(offset, dtype=np.float64).reshape(-1)
+        if not 1 <= offset.size <= space.dim:
+            raise ValueError(f"greedy_reach: an offset needs 1 to {space.dim} coordinates, got {offset.tolist()}")
+        m = offset.size
+        acc = np.zeros(4)
+        for _ in range(trials):
+            state, _ = env.reset_numpy()
+            goal = project(state).astype(np.float64)
+            goal[:m] += offset
+            start = float(np.linalg.norm(goal[:m] - project(state)[:m]))
+            reached = False
+            for _ in range(steps):
+                state = env.step_numpy(actor(state, goal))
+                if space.achieved(goal, project(state)):
+                    reached = True
+                    break
+            final = float(np.linalg.norm(goal[:m] - project(state)[:m]))
+            acc += (start, final, start - final, reached)
+        acc /= trials
+        results.append(dict(zip(("start_distance", "final_distance", "progress", "reached"), acc.tolist())))
+    return results

@@ -1,0 +1,59 @@
+"""Print per-level learning diagnostics of a saved run (hacx_torchrl.diagnostics).
+
+For every level, on a sample of its replay buffer: the share of hindsight-goal rows
+that reach their goal and that already meet it at the start state, the actor's share
+of actions at a bound, and how much Q varies over random actions. Then the greedy
+bottom level's progress towards subgoals placed around the start.
+
+Example:
+    python recipes/diagnose.py runs/results/ant_four_rooms/hac/seed_0 --distances 1 2 3
+"""
+
+import argparse
+import json
+import logging
+import os
+import types
+
+import torch
+
+from hacx_torchrl.diagnostics import actor_saturation, greedy_reach, hindsight_goal_stats, q_action_spread
+from hacx_torchrl.experiment import build_run
+
+if __name__ == "__main__":
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p.add_argument("run", help="a run folder with config.json and checkpoint/")
+    p.add_argument("--samples", type=int, default=4096, help="replay rows per level (default: 4096)")
+    p.add_argument("--distances", type=float, nargs="+", default=[1.0, 2.0, 3.0],
+                   help="greedy-reach subgoal distances in metres, 4 directions each (default: 1 2 3)")
+    p.add_argument("--trials", type=int, default=5, help="resets per greedy-reach subgoal (default: 5)")
+    args = p.parse_args()
+    if args.samples < 1 or args.trials < 1 or any(d <= 0 for d in args.distances):
+        p.error("--samples and --trials must be >= 1 and --distances > 0")
+    torch.set_num_threads(1)
+    logging.getLogger("torchrl").setLevel(logging.WARNING)  # no INFO line per replay storage
+    torch.manual_seed(0)
+    with open(os.path.join(args.run, "config.json")) as f:
+        cfg = json.load(f)
+    trainer = build_run(cfg["task"], types.SimpleNamespace(**cfg, checkpoint_every=0, no_progress=True), cfg["seed"], args.run)
+    if not trainer.load_checkpoint():
+        p.error(f"run: {args.run} has no checkpoint")
+    agent = trainer.agent
+    print(f"{args.run}: episode {trainer.episode}")
+    print("level  rows      HG share  HG reached  HG met at start  actor at bound  Q mean  Q std over actions")
+    for i, rb in enumerate(trainer.buffers):
+        if len(rb) == 0:
+            print(f"{i:5d}  empty")
+            continue
+        batch = rb.sample(min(len(rb), args.samples))
+        hg = hindsight_goal_stats(agent, i, batch)
+        q = q_action_spread(agent, i, batch)
+        print(f"{i:5d}  {len(rb):8d}  {hg['hindsight_goal_share']:8.2f}  {hg['reached_share']:10.2f}  "
+              f"{hg['met_at_start_share']:15.2f}  {actor_saturation(agent, i, batch):14.2f}  {q['q_mean']:6.2f}  "
+              f"{q['q_action_std']:18.3f}")
+    print("greedy level 0 towards a subgoal at distance d (mean over 4 directions and trials):")
+    for d in args.distances:
+        res = greedy_reach(trainer.env, agent, [(d, 0), (-d, 0), (0, d), (0, -d)], trials=args.trials)
+        progress = sum(r["progress"] for r in res) / len(res)
+        reached = sum(r["reached"] for r in res) / len(res)
+        print(f"  d = {d:g} m: progress {progress:.2f} m, reached {reached:.2f}")

@@ -1,0 +1,103 @@
+"""The diagnostics probes on hand-built rows, a scripted collector and the point robot."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import torch
+from tensordict import TensorDict
+
+import hacx_envs
+from hacx_torchrl import GoalEnv, Hierarchy, HierarchyConfig, TransitionType, level_key, preset
+from hacx_torchrl.diagnostics import actor_saturation, greedy_reach, hindsight_goal_stats, q_action_spread
+from test_collector import make
+from toy import line_spec
+
+HA, HG = int(TransitionType.HINDSIGHT_ACTION), int(TransitionType.HINDSIGHT_GOAL)
+
+
+def line_agent(levels=2, **kw):
+    cfg = HierarchyConfig(levels=levels, horizon=3, noise=0.0, random_action_prob=0.0, **kw)
+    return Hierarchy(cfg, line_spec())
+
+
+def rows(obs, goal, reward, ttype):
+    n = len(obs)
+    col = lambda v: torch.tensor(v, dtype=torch.float32).reshape(n, 1)  # noqa: E731
+    return TensorDict({"observation": col(obs), "goal": col(goal), "action": torch.zeros(n, 1),
+                       "transition_type": torch.tensor(ttype), "next": {"reward": col(reward)}}, [n])
+
+
+def test_hindsight_goal_stats_hand_counted():
+    # threshold 0.5: goal 0.3 is met at start 0 (row 1), goal 1.0 is not (row 2), row 0 is not HG
+    batch = rows(obs=[0, 0, 0, 1], goal=[3, 0.3, 1.0, 5], reward=[-1, 0, 0, -1], ttype=[HA, HG, HG, HG])
+    for index in (0, 1):  # subgoal and end-goal spaces coincide on the line
+        out = hindsight_goal_stats(line_agent(), index, batch)
+        assert out == pytest.approx({"hindsight_goal_share": 3 / 4, "reached_share": 2 / 3, "met_at_start_share": 1 / 3})
+    none = hindsight_goal_stats(line_agent(), 0, rows([0], [1], [-1], [HA]))
+    assert none["hindsight_goal_share"] == 0 and np.isnan(none["met_at_start_share"])
+
+
+def test_a_bottom_level_that_never_moves_has_every_hindsight_goal_met_at_start():
+    col = make(bottom=lambda s, g: 0.0)  # level 0 stands still: its hindsight goals are its start
+    batch = col.rollout()[level_key(0)]
+    out = hindsight_goal_stats(col.agent, 0, batch)
+    assert out["reached_share"] == 1.0 and out["met_at_start_share"] == 1.0
+    moving = hindsight_goal_stats(make().agent, 0, make().rollout()[level_key(0)])  # 0.6 per step, threshold 0.5
+    assert moving["met_at_start_share"] == 0.0
+
+
+def test_actor_saturation_at_the_bounds_and_in_the_middle():
+    agent = line_agent()
+    batch = rows(obs=np.linspace(-2, 2, 8), goal=[1.0] * 8, reward=[-1] * 8, ttype=[HA] * 8)
+    last = list(agent.levels[0].actor.module.net.modules())[-1]
+    with torch.no_grad():
+        last.weight.zero_()
+        last.bias.fill_(20.0)  # tanh(20) = 1: at the upper bound everywhere
+    assert actor_saturation(agent, 0, batch) == 1.0
+    with torch.no_grad():
+        last.bias.zero_()  # tanh(0) = 0: the middle of [-1, 1]
+    assert actor_saturation(agent, 0, batch) == 0.0
+    with pytest.raises(ValueError, match="tol"):
+        actor_saturation(agent, 0, batch, tol=0)
+    with pytest.raises(ValueError, match="level index"):
+        actor_saturation(agent, 2, batch)
+
+
+def test_q_action_spread_is_zero_for_an_action_blind_critic():
+    agent = line_agent()
+    batch = rows(obs=np.linspace(-2, 2, 16), goal=[1.0] * 16, reward=[-1] * 16, ttype=[HA] * 16)
+    linears = [m for m in agent.levels[0].critic.module.net.modules() if isinstance(m, torch.nn.Linear)]
+    first = linears[0]
+    g = torch.Generator().manual_seed(0)
+    torch.manual_seed(0)
+    with torch.no_grad():
+        first.weight.normal_()  # make Q depend on its inputs strongly enough to see
+        linears[-1].weight.normal_()  # (HAC's output layer starts at U(+-3e-3))
+    assert q_action_spread(agent, 0, batch, generator=g)["q_action_std"] > 1e-3
+    with torch.no_grad():
+        first.weight[:, 2] = 0.0  # inputs (s, g, a): cut the action column
+    out = q_action_spread(agent, 0, batch, generator=g)
+    assert out["q_action_std"] == pytest.approx(0.0, abs=1e-6)
+    assert out["q_greedy"] == pytest.approx(out["q_mean"], abs=1e-5)  # the action does not matter
+    with pytest.raises(ValueError, match="exploration head"):
+        q_action_spread(agent, 1, batch, explore=True)
+
+
+def test_greedy_reach_on_the_point():
+    env = GoalEnv(hacx_envs.load("point", "reacher", task_kwargs={"random": 0}))
+    agent = Hierarchy(preset("hac", levels=2, horizon=10), env.hierarchy_spec)
+    last = list(agent.levels[0].actor.module.net.modules())[-1]
+    with torch.no_grad():
+        last.weight.zero_()
+        last.bias.zero_()  # zero force: the point stays where it starts
+    still = greedy_reach(env, agent, [(3.0, 0.0)])[0]
+    assert still["start_distance"] == pytest.approx(3.0)
+    assert still["progress"] == pytest.approx(0.0, abs=1e-9) and still["reached"] == 0.0
+    with torch.no_grad():
+        last.bias.copy_(torch.tensor([20.0, 0.0]))  # full force along +x
+    east, west = greedy_reach(env, agent, [(3.0, 0.0), (-3.0, 0.0)], max_actions=2)
+    assert east["progress"] > 1.0 and west["progress"] < -1.0  # ~1 m per action (docs/envs.md)
+    assert greedy_reach(env, agent, [(1.0, 0.0)], trials=2)[0]["reached"] == 1.0
+    with pytest.raises(ValueError, match="offset"):
+        greedy_reach(env, agent, [(1.0, 0.0, 0.0)])
