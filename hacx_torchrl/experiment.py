@@ -54,6 +54,13 @@ def build_parser(task: str) -> argparse.ArgumentParser:
     p.add_argument("--batch-size", type=int, default=1024, help="update batch size (HAC: 1024)")
     p.add_argument("--updates", type=int, default=40, help="updates per level per episode (HAC: 40)")
     p.add_argument("--tau", type=float, default=0.6, help="HACx: probability of pi_e per episode (paper: 0.6)")
+    p.add_argument("--noise", type=float, nargs="+", default=None,
+                   help="Gaussian noise std as a fraction of the half-range: one value or one per level, bottom "
+                        "first (default: the preset's; HAC final 0.2, HAC 2019 0.1)")
+    p.add_argument("--random-action-prob", type=float, default=None,
+                   help="probability of a uniform random action in training (default: 0.3, HAC final; HAC 2019: 0.2)")
+    p.add_argument("--pretrain", type=int, default=None,
+                   help="episodes collected before learning starts (default: HAC's 30, reacher 25; HAC 2019: 0)")
     p.add_argument("--rnd-phase", type=int, default=None, help="HACx/rnd: episodes per RND curriculum phase")
     p.add_argument("--checkpoint-every", type=int, default=50, help="training episodes between checkpoints")
     p.add_argument("--out", default=None, help="output folder (default: runs/<task>/<walker>_<method>)")
@@ -71,16 +78,22 @@ def _check(parser: argparse.ArgumentParser, args: argparse.Namespace, task: str)
         args.episodes = d["episodes"]
     if args.rnd_phase is None:
         args.rnd_phase = d["rnd_phase"]
+    if args.pretrain is None:
+        args.pretrain = d["pretrain"]
     if args.levels < 1:
         parser.error(f"--levels must be >= 1, got {args.levels}")
     if args.method == "rnd" and args.levels != 1:
         parser.error(f"--levels must be 1 for --method rnd (the flat baseline), got {args.levels}")
     if args.horizon < 1:
         parser.error(f"--horizon (H) must be >= 1, got {args.horizon}")
-    for name in ("episodes", "steps", "eval_every", "test_episodes", "batch_size", "updates", "rnd_phase"):
+    if args.noise is not None and (len(args.noise) not in (1, args.levels) or min(args.noise) < 0):
+        parser.error(f"--noise needs 1 or {args.levels} (one per level) values >= 0, got {args.noise}")
+    if args.random_action_prob is not None and not 0.0 <= args.random_action_prob <= 1.0:
+        parser.error(f"--random-action-prob must be in [0, 1], got {args.random_action_prob}")
+    for name in ("episodes", "steps", "pretrain", "eval_every", "test_episodes", "batch_size", "updates", "rnd_phase"):
         v = getattr(args, name)
-        if v is not None and v < (0 if name in ("episodes", "steps") else 1):
-            low = 0 if name in ("episodes", "steps") else 1
+        if v is not None and v < (0 if name in ("episodes", "steps", "pretrain") else 1):
+            low = 0 if name in ("episodes", "steps", "pretrain") else 1
             parser.error(f"--{name.replace('_', '-')} must be >= {low}, got {v}")
     if args.checkpoint_every < 0:
         parser.error(f"--checkpoint-every must be >= 0, got {args.checkpoint_every}")
@@ -92,7 +105,7 @@ def _check(parser: argparse.ArgumentParser, args: argparse.Namespace, task: str)
 
 def run_config(task: str, args: argparse.Namespace, seed: int) -> dict:
     keys = ("method", "walker", "levels", "horizon", "episodes", "steps", "eval_every", "test_episodes",
-            "batch_size", "updates", "tau", "rnd_phase")
+            "batch_size", "updates", "tau", "rnd_phase", "noise", "random_action_prob", "pretrain")
     return {"task": task, "seed": seed, **{k: getattr(args, k) for k in keys}}
 
 
@@ -103,13 +116,20 @@ def build_run(task: str, args: argparse.Namespace, seed: int, run_dir: str) -> T
     # A one-level agent's only level runs the whole episode: its H is the episode's action
     # limit (as in the flat baseline of the HAC code), not the per-level H of a hierarchy.
     horizon = args.horizon if args.levels > 1 else env.hierarchy_spec.max_actions
-    hierarchy = Hierarchy(preset(args.method, levels=args.levels, horizon=horizon, tau=args.tau), env.hierarchy_spec)
+    overrides = {"tau": args.tau}
+    noise, random_prob = getattr(args, "noise", None), getattr(args, "random_action_prob", None)
+    if noise is not None:
+        overrides["noise"] = noise[0] if len(noise) == 1 else list(noise)
+    if random_prob is not None:
+        overrides["random_action_prob"] = random_prob
+    hierarchy = Hierarchy(preset(args.method, levels=args.levels, horizon=horizon, **overrides), env.hierarchy_spec)
     rnd = None
     if hierarchy.config.explores:
         eg = env.hierarchy_spec.end_goal
         rnd = RNDCurriculum(input_low=eg.low, input_high=eg.high, phase_episodes=args.rnd_phase, seed=seed)
     cfg = TrainerConfig(
-        episodes=args.episodes, max_steps=args.steps, pretrain_episodes=DOMAIN_DEFAULTS[task]["pretrain"],
+        episodes=args.episodes, max_steps=args.steps, pretrain_episodes=getattr(args, "pretrain", None) if getattr(args, "pretrain", None) is not None
+        else DOMAIN_DEFAULTS[task]["pretrain"],
         updates=args.updates, batch_size=args.batch_size, eval_every=args.eval_every,
         test_episodes=args.test_episodes, checkpoint_every=args.checkpoint_every, seed=seed,
         progress=not args.no_progress,
@@ -131,8 +151,10 @@ def _claim(parser: argparse.ArgumentParser, run_dir: str, config: dict, resume: 
     if not resume:
         parser.error(f"--out: {run_dir} already holds a run ({old.get('method')}, seed {old.get('seed')}); "
                      "pass --resume to continue it or choose another folder")
-    fixed = ("task", "method", "walker", "levels", "horizon", "seed", "tau", "rnd_phase", "batch_size", "updates")
-    changed = {k: (old.get(k), config[k]) for k in fixed if old.get(k) != config[k]}
+    fixed = ("task", "method", "walker", "levels", "horizon", "seed", "tau", "rnd_phase", "batch_size", "updates",
+             "noise", "random_action_prob", "pretrain")
+    # fields added after a run was made (absent from its config.json) are not compared
+    changed = {k: (old.get(k), config[k]) for k in fixed if k in old and old[k] != config[k]}
     if changed:
         parser.error(f"--resume: {run_dir} holds another run; differing fields (old, new): {changed}")
 

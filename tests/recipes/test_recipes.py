@@ -57,12 +57,38 @@ def test_each_recipe_runs_a_tiny_budget(tmp_path, task):
         (["--episodes", "-5"], "--episodes must be >= 0"),
         (["--steps", "-1"], "--steps must be >= 0"),
         (["--method", "rnd", "--levels", "3"], "--levels must be 1 for --method rnd"),
+        (["--levels", "3", "--noise", "0.1", "0.2"], "--noise needs 1 or 3 (one per level) values >= 0"),
+        (["--noise", "-0.1"], "--noise needs 1 or 4"),
+        (["--random-action-prob", "1.5"], "--random-action-prob must be in [0, 1]"),
+        (["--pretrain", "-1"], "--pretrain must be >= 0"),
     ],
 )
 def test_bad_input_exit_code_2_and_nothing_written(tmp_path, args, message):
     out = run("reacher.py", *args, "--out", str(tmp_path / "run"))
     assert out.returncode == 2 and message in out.stderr
     assert not (tmp_path / "run").exists()
+
+
+def test_noise_random_and_pretrain_flags_reach_the_run(tmp_path):
+    from hacx_torchrl.experiment import _check, _claim, build_parser, build_run, run_config
+
+    parser = build_parser("reacher")
+    argv = ["--walker", "point", "--levels", "2", "--noise", "0.1", "0.3", "--random-action-prob", "0.2", "--pretrain", "0"]
+    args = parser.parse_args(argv)
+    _check(parser, args, "reacher")
+    trainer = build_run("reacher", args, 0, str(tmp_path / "run"))
+    assert [lvl.noise for lvl in trainer.agent.levels] == [0.1, 0.3]
+    assert [lvl.random_action_prob for lvl in trainer.agent.levels] == [0.2, 0.2]
+    assert trainer.config.pretrain_episodes == 0
+    defaults = parser.parse_args(["--walker", "point"])
+    _check(parser, defaults, "reacher")
+    assert defaults.pretrain == 25  # HAC's reacher
+    # a run made before these flags existed (no such fields in its config.json) still resumes
+    config = run_config("reacher", defaults, 0)
+    old = {k: v for k, v in config.items() if k not in ("noise", "random_action_prob", "pretrain")}
+    (tmp_path / "old").mkdir()
+    (tmp_path / "old" / "config.json").write_text(json.dumps(old))
+    _claim(parser, str(tmp_path / "old"), config, resume=True)  # no SystemExit
 
 
 def test_out_folder_holding_another_run_is_refused(tmp_path):
