@@ -177,3 +177,11 @@ def test_summarize_results_table(tmp_path):
     row = [line for line in out.stdout.splitlines() if line.startswith("| point_reacher")]
     assert row == ["| point_reacher | hac | 2 | 2/2 | 0.2 | 0.75 ± 0.25 | 3.00 ± 1.00 | 0.75 | 20 ± 10 | 2.0 |"], out.stdout
     assert (tmp_path / "fig" / "point_reacher.png").stat().st_size > 1000
+
+
+def test_probe_level0_runs_and_rejects_bad_input(tmp_path):
+    out = run("probe_level0.py", "--episodes", "2", "--velocity-std", "0.5", "--out", str(tmp_path / "probe"))
+    assert out.returncode == 0, out.stderr[-2000:]
+    assert "episode 2: greedy progress" in out.stdout and "HG met at start" in out.stdout
+    bad = run("probe_level0.py", "--velocity-std", "-1", "--out", str(tmp_path / "bad"))
+    assert bad.returncode == 2 and "--velocity-std >= 0" in bad.stderr
