@@ -5,6 +5,10 @@ ant (gym's ant with density 5 and motor gear 15, as in HAC's four rooms; HAC's r
 used gear 16: pass ``gear=16``). State = qpos (15) + qvel (14) = 29-D; 8 motors in [-1, 1]
 in the order hip_4, ankle_4, hip_1, ankle_1, hip_2, ankle_2, hip_3, ankle_3.
 
+``subgoal_velocity=False`` drops HAC's velocity targets from the subgoal space: subgoal =
+(x, y, z) instead of (x, y, z, vx, vy) (this project's option; docs/results.md shows that
+random velocity targets keep level 0 from learning to walk).
+
 If the torso turns upside down, it is set upright in place after the step (paper: "if
 the ant flips on its back, we automatically flip the ant back on its feet in place").
 """
@@ -129,16 +133,28 @@ def project_subgoal(state: np.ndarray) -> np.ndarray:
     return np.clip(np.asarray(state)[..., _SUBGOAL_INDEX], _SUBGOAL_LOW, _SUBGOAL_HIGH)
 
 
+def project_subgoal_position(state: np.ndarray) -> np.ndarray:
+    """(x, y, min(z, 1)) of states (..., 29): HAC's subgoal without the velocities."""
+    return np.minimum(np.asarray(state)[..., :3], _SUBGOAL_HIGH[:3])
+
+
 def hierarchy_spec(
-    layout: layouts.Layout, max_actions: int, goal_threshold: float, subgoal_threshold: Sequence[float]
+    layout: layouts.Layout, max_actions: int, goal_threshold: float, subgoal_threshold: Sequence[float],
+    subgoal_velocity: bool = True,
 ) -> HierarchySpec:
-    """End goal = torso (x, y) in the arena; subgoal = (x, y, z, vx, vy) as in HAC."""
+    """End goal = torso (x, y) in the arena; subgoal = (x, y, z, vx, vy) as in HAC, or (x, y, z)."""
+    dims = 5 if subgoal_velocity else 3
+    if len(subgoal_threshold) != dims:
+        raise ValueError(
+            f"ant: subgoal_threshold needs {dims} values {('x', 'y', 'z', 'vx', 'vy')[:dims]} with "
+            f"subgoal_velocity={subgoal_velocity}, got {tuple(subgoal_threshold)}"
+        )
     end_goal = GoalSpace(layout.low, layout.high, [goal_threshold] * 2, names=("x", "y"))
     subgoal = GoalSpace(
-        np.concatenate((layout.low, [0.0, -SUBGOAL_V_MAX, -SUBGOAL_V_MAX])),
-        np.concatenate((layout.high, [SUBGOAL_Z_MAX, SUBGOAL_V_MAX, SUBGOAL_V_MAX])),
+        np.concatenate((layout.low, [0.0, -SUBGOAL_V_MAX, -SUBGOAL_V_MAX][: dims - 2])),
+        np.concatenate((layout.high, [SUBGOAL_Z_MAX, SUBGOAL_V_MAX, SUBGOAL_V_MAX][: dims - 2])),
         subgoal_threshold,
-        names=("x", "y", "z", "vx", "vy"),
+        names=("x", "y", "z", "vx", "vy")[:dims],
     )
     return HierarchySpec(
         state_dim=STATE_DIM,
@@ -147,7 +163,7 @@ def hierarchy_spec(
         end_goal=end_goal,
         subgoal=subgoal,
         project_end_goal=project_end_goal,
-        project_subgoal=project_subgoal,
+        project_subgoal=project_subgoal if subgoal_velocity else project_subgoal_position,
         max_actions=max_actions,
     )
 
@@ -213,11 +229,14 @@ def _make(
     goal_threshold: Optional[float],
     subgoal_threshold: Optional[Sequence[float]],
     flip_threshold: float,
+    subgoal_velocity: bool,
 ) -> control.Environment:
     max_actions = resolve_max_actions(max_actions, time_limit, defaults.max_actions)
     goal_threshold = defaults.goal_threshold if goal_threshold is None else float(goal_threshold)
-    subgoal_threshold = tuple(defaults.subgoal_threshold if subgoal_threshold is None else subgoal_threshold)
-    spec = hierarchy_spec(layout, max_actions, goal_threshold, subgoal_threshold)
+    if subgoal_threshold is None:
+        subgoal_threshold = defaults.subgoal_threshold[: 5 if subgoal_velocity else 3]
+    subgoal_threshold = tuple(subgoal_threshold)
+    spec = hierarchy_spec(layout, max_actions, goal_threshold, subgoal_threshold, subgoal_velocity)
     physics = Physics.from_xml_string(make_model(layout, gear, goal_threshold, subgoal_threshold))
     task = AntNavigation(layout, spec, flip_threshold=flip_threshold, random=random)
     return control.Environment(
@@ -232,33 +251,36 @@ def _make(
 
 @SUITE.add()
 def four_rooms(time_limit=None, random=None, environment_kwargs=None, *, max_actions=None, gear=15.0,
-               goal_threshold=None, subgoal_threshold=None, flip_threshold=0.0) -> control.Environment:
+               goal_threshold=None, subgoal_threshold=None, flip_threshold=0.0,
+               subgoal_velocity=True) -> control.Environment:
     """HAC's four rooms; bottom-left room to top-right room (700 actions)."""
     return _make(layouts.four_rooms(), _DEFAULTS["four_rooms"], time_limit, random, environment_kwargs,
-                 max_actions, gear, goal_threshold, subgoal_threshold, flip_threshold)
+                 max_actions, gear, goal_threshold, subgoal_threshold, flip_threshold, subgoal_velocity)
 
 
 @SUITE.add()
 def open_field(time_limit=None, random=None, environment_kwargs=None, *, max_actions=None, gear=15.0,
-               goal_threshold=None, subgoal_threshold=None, flip_threshold=0.0) -> control.Environment:
+               goal_threshold=None, subgoal_threshold=None, flip_threshold=0.0,
+               subgoal_velocity=True) -> control.Environment:
     """A 450 m field; centre to near the top-right corner, >= 301 m (2,500 actions)."""
     return _make(layouts.open_field(), _DEFAULTS["open_field"], time_limit, random, environment_kwargs,
-                 max_actions, gear, goal_threshold, subgoal_threshold, flip_threshold)
+                 max_actions, gear, goal_threshold, subgoal_threshold, flip_threshold, subgoal_velocity)
 
 
 @SUITE.add()
 def spiral_maze(time_limit=None, random=None, environment_kwargs=None, *, max_actions=None, gear=15.0,
-                goal_threshold=None, subgoal_threshold=None, flip_threshold=0.0) -> control.Environment:
+                goal_threshold=None, subgoal_threshold=None, flip_threshold=0.0,
+               subgoal_velocity=True) -> control.Environment:
     """The 51 m spiral; centre to the outer end, 366 m of corridor (3,000 actions)."""
     return _make(layouts.spiral_maze(), _DEFAULTS["spiral_maze"], time_limit, random, environment_kwargs,
-                 max_actions, gear, goal_threshold, subgoal_threshold, flip_threshold)
+                 max_actions, gear, goal_threshold, subgoal_threshold, flip_threshold, subgoal_velocity)
 
 
 @SUITE.add()
 def reacher(time_limit=None, random=None, environment_kwargs=None, *, max_actions=None, gear=15.0,
-            goal_threshold=None, subgoal_threshold=None, flip_threshold=0.0,
+            goal_threshold=None, subgoal_threshold=None, flip_threshold=0.0, subgoal_velocity=True,
             half_width=11.75, sample_range=9.5, min_distance=8.0) -> control.Environment:
     """HAC's ant reacher cage; start and goal anywhere in +-9.5, > 8 m apart (500 actions)."""
     layout = layouts.reacher(half_width=half_width, sample_range=sample_range, min_distance=min_distance)
     return _make(layout, _DEFAULTS["reacher"], time_limit, random, environment_kwargs,
-                 max_actions, gear, goal_threshold, subgoal_threshold, flip_threshold)
+                 max_actions, gear, goal_threshold, subgoal_threshold, flip_threshold, subgoal_velocity)

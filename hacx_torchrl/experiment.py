@@ -61,6 +61,9 @@ def build_parser(task: str) -> argparse.ArgumentParser:
                    help="probability of a uniform random action in training (default: 0.3, HAC final; HAC 2019: 0.2)")
     p.add_argument("--pretrain", type=int, default=None,
                    help="episodes collected before learning starts (default: HAC's 30, reacher 25; HAC 2019: 0)")
+    p.add_argument("--subgoal-velocity", default=None, choices=["on", "off"],
+                   help="velocity targets in the subgoals (default: the walker's: ant on, HAC's (x, y, z, vx, vy); "
+                        "point off); ant off = (x, y, z)")
     p.add_argument("--rnd-phase", type=int, default=None, help="HACx/rnd: episodes per RND curriculum phase")
     p.add_argument("--checkpoint-every", type=int, default=50, help="training episodes between checkpoints")
     p.add_argument("--out", default=None, help="output folder (default: runs/<task>/<walker>_<method>)")
@@ -105,13 +108,16 @@ def _check(parser: argparse.ArgumentParser, args: argparse.Namespace, task: str)
 
 def run_config(task: str, args: argparse.Namespace, seed: int) -> dict:
     keys = ("method", "walker", "levels", "horizon", "episodes", "steps", "eval_every", "test_episodes",
-            "batch_size", "updates", "tau", "rnd_phase", "noise", "random_action_prob", "pretrain")
+            "batch_size", "updates", "tau", "rnd_phase", "noise", "random_action_prob", "pretrain", "subgoal_velocity")
     return {"task": task, "seed": seed, **{k: getattr(args, k) for k in keys}}
 
 
 def build_run(task: str, args: argparse.Namespace, seed: int, run_dir: str) -> Trainer:
     """Compose the components of one run (one seed)."""
-    env = GoalEnv(hacx_envs.load(args.walker, task, task_kwargs={"random": seed}))
+    task_kwargs = {"random": seed}
+    if getattr(args, "subgoal_velocity", None) is not None:
+        task_kwargs["subgoal_velocity"] = args.subgoal_velocity == "on"
+    env = GoalEnv(hacx_envs.load(args.walker, task, task_kwargs=task_kwargs))
     torch.manual_seed(seed)
     # A one-level agent's only level runs the whole episode: its H is the episode's action
     # limit (as in the flat baseline of the HAC code), not the per-level H of a hierarchy.
@@ -152,7 +158,7 @@ def _claim(parser: argparse.ArgumentParser, run_dir: str, config: dict, resume: 
         parser.error(f"--out: {run_dir} already holds a run ({old.get('method')}, seed {old.get('seed')}); "
                      "pass --resume to continue it or choose another folder")
     fixed = ("task", "method", "walker", "levels", "horizon", "seed", "tau", "rnd_phase", "batch_size", "updates",
-             "noise", "random_action_prob", "pretrain")
+             "noise", "random_action_prob", "pretrain", "subgoal_velocity")
     # fields added after a run was made (absent from its config.json) are not compared
     changed = {k: (old.get(k), config[k]) for k in fixed if k in old and old[k] != config[k]}
     if changed:

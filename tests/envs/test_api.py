@@ -91,6 +91,20 @@ def test_point_projections_and_velocity_subgoals():
     assert hacx_envs.load("point", "four_rooms").task.hierarchy_spec.subgoal.dim == 2
 
 
+def test_ant_subgoals_without_velocity():
+    s = np.random.RandomState(2).uniform(-2, 2, size=(6, 29))
+    s[0, 2] = 1.7  # z above the subgoal bound: clipped to 1, as HAC's projection
+    full = hacx_envs.load("ant", "four_rooms").task.hierarchy_spec
+    assert full.subgoal.names == ("x", "y", "z", "vx", "vy")
+    spec = hacx_envs.load("ant", "four_rooms", task_kwargs={"subgoal_velocity": False}).task.hierarchy_spec
+    assert spec.subgoal.names == ("x", "y", "z") and spec.subgoal.threshold.tolist() == [0.4, 0.4, 0.2]
+    assert spec.subgoal.low[2] == 0.0 and spec.subgoal.high[2] == 1.0
+    assert np.array_equal(spec.project_subgoal(s), full.project_subgoal(s)[:, :3])
+    assert spec.project_subgoal(s)[0, 2] == 1.0
+    with pytest.raises(ValueError, match="subgoal_threshold needs 3 values"):
+        hacx_envs.load("ant", "four_rooms", task_kwargs={"subgoal_velocity": False, "subgoal_threshold": (0.4,) * 5})
+
+
 @pytest.mark.parametrize("domain", ["ant", "point"])
 def test_reward_and_termination_at_the_goal(domain):
     env = hacx_envs.load(domain, "four_rooms", task_kwargs={"random": 0})

@@ -73,19 +73,21 @@ def test_noise_random_and_pretrain_flags_reach_the_run(tmp_path):
     from hacx_torchrl.experiment import _check, _claim, build_parser, build_run, run_config
 
     parser = build_parser("reacher")
-    argv = ["--walker", "point", "--levels", "2", "--noise", "0.1", "0.3", "--random-action-prob", "0.2", "--pretrain", "0"]
+    argv = ["--walker", "point", "--levels", "2", "--noise", "0.1", "0.3", "--random-action-prob", "0.2", "--pretrain", "0",
+            "--subgoal-velocity", "on"]
     args = parser.parse_args(argv)
     _check(parser, args, "reacher")
     trainer = build_run("reacher", args, 0, str(tmp_path / "run"))
     assert [lvl.noise for lvl in trainer.agent.levels] == [0.1, 0.3]
     assert [lvl.random_action_prob for lvl in trainer.agent.levels] == [0.2, 0.2]
     assert trainer.config.pretrain_episodes == 0
+    assert trainer.env.hierarchy_spec.subgoal.names == ("x", "y", "vx", "vy")
     defaults = parser.parse_args(["--walker", "point"])
     _check(parser, defaults, "reacher")
     assert defaults.pretrain == 25  # HAC's reacher
     # a run made before these flags existed (no such fields in its config.json) still resumes
     config = run_config("reacher", defaults, 0)
-    old = {k: v for k, v in config.items() if k not in ("noise", "random_action_prob", "pretrain")}
+    old = {k: v for k, v in config.items() if k not in ("noise", "random_action_prob", "pretrain", "subgoal_velocity")}
     (tmp_path / "old").mkdir()
     (tmp_path / "old" / "config.json").write_text(json.dumps(old))
     _claim(parser, str(tmp_path / "old"), config, resume=True)  # no SystemExit
