@@ -109,7 +109,8 @@ def _check(parser: argparse.ArgumentParser, args: argparse.Namespace, task: str)
 def run_config(task: str, args: argparse.Namespace, seed: int) -> dict:
     keys = ("method", "walker", "levels", "horizon", "episodes", "steps", "eval_every", "test_episodes",
             "batch_size", "updates", "tau", "rnd_phase", "noise", "random_action_prob", "pretrain", "subgoal_velocity")
-    return {"task": task, "seed": seed, **{k: getattr(args, k) for k in keys}}
+    # getattr with a default: a run folder's config.json from before a field existed rebuilds as well
+    return {"task": task, "seed": seed, **{k: getattr(args, k, None) for k in keys}}
 
 
 def build_run(task: str, args: argparse.Namespace, seed: int, run_dir: str) -> Trainer:

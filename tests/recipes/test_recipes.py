@@ -91,6 +91,11 @@ def test_noise_random_and_pretrain_flags_reach_the_run(tmp_path):
     (tmp_path / "old").mkdir()
     (tmp_path / "old" / "config.json").write_text(json.dumps(old))
     _claim(parser, str(tmp_path / "old"), config, resume=True)  # no SystemExit
+    import types
+
+    rebuilt = build_run("reacher", types.SimpleNamespace(**old, checkpoint_every=0, no_progress=True), 0,
+                        str(tmp_path / "old"))  # what video.py and diagnose.py do with a saved run
+    assert rebuilt.config.pretrain_episodes == 25 and rebuilt.env.hierarchy_spec.subgoal.dim == 2
 
 
 def test_out_folder_holding_another_run_is_refused(tmp_path):
