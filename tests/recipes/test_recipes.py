@@ -192,3 +192,45 @@ def test_probe_level0_runs_and_rejects_bad_input(tmp_path):
     assert "episode 2: greedy progress" in out.stdout and "HG met at start" in out.stdout
     bad = run("probe_level0.py", "--velocity-std", "-1", "--out", str(tmp_path / "bad"))
     assert bad.returncode == 2 and "--velocity-std >= 0" in bad.stderr
+
+
+def test_hac_reference_policy_loads_levys_layout_and_folds_the_goal_z(tmp_path):
+    """Random weights in LEVY's checkpoint naming: our actor must compute HAC's forward pass."""
+    import importlib.util
+
+    import numpy as np
+
+    import hacx_envs
+    from hacx_torchrl import Hierarchy, HierarchyConfig
+
+    spec_ = importlib.util.spec_from_file_location("hac_ref", os.path.join(ROOT, "recipes", "hac_reference_policy.py"))
+    mod = importlib.util.module_from_spec(spec_)
+    spec_.loader.exec_module(mod)
+    spec = hacx_envs.load("ant", "reacher").task.hierarchy_spec
+    agent = Hierarchy(HierarchyConfig(levels=2, horizon=23), spec)
+    rng = np.random.default_rng(0)
+    dims = {("actor", 0): (29 + 5, 8), ("actor", 1): (29 + 3, 5), ("critic", 0): (29 + 5 + 8, 1), ("critic", 1): (29 + 3 + 5, 1)}
+    weights = {}
+    for (kind, i), (n_in, n_out) in dims.items():
+        for j, (a, b) in enumerate([(n_in, 64), (64, 64), (64, 64), (64, n_out)], start=1):
+            weights[f"{kind}_{i}_fc_{j}.weights"] = rng.normal(0, 0.3, (a, b))
+            weights[f"{kind}_{i}_fc_{j}.biases"] = rng.normal(0, 0.1, b)
+    mod.load_hac_weights(agent, weights, goal_z=0.5)
+
+    def hac_forward(kind, i, x):  # HAC's nets: relu(x W + b) x 3, then x W + b
+        for j in range(1, 4):
+            x = np.maximum(x @ weights[f"{kind}_{i}_fc_{j}.weights"] + weights[f"{kind}_{i}_fc_{j}.biases"], 0)
+        return x @ weights[f"{kind}_{i}_fc_4.weights"] + weights[f"{kind}_{i}_fc_4.biases"]
+
+    s, g, a = rng.normal(size=(4, 29)), rng.normal(size=(4, 2)), rng.uniform(-1, 1, size=(4, 5))
+    half, off = (spec.subgoal.high - spec.subgoal.low) / 2, (spec.subgoal.high + spec.subgoal.low) / 2
+    want = np.tanh(hac_forward("actor", 1, np.concatenate([s, g, np.full((4, 1), 0.5)], 1))) * half + off
+    got = agent.levels[1].actor.module(torch.tensor(s, dtype=torch.float32), torch.tensor(g, dtype=torch.float32))
+    assert np.allclose(got.detach().numpy(), want, atol=1e-4)
+    z = hac_forward("critic", 1, np.concatenate([s, g, np.full((4, 1), 0.5), a], 1))
+    want_q = -23 / (1 + np.exp(-(z + -np.log(23 / 0.067 - 1))))
+    got_q = agent.levels[1].critic.module(*(torch.tensor(x, dtype=torch.float32) for x in (s, g, a)))
+    assert np.allclose(got_q.detach().numpy(), want_q, atol=1e-3)
+    bad = dict(weights, **{"actor_0_fc_1.weights": rng.normal(size=(30, 64))})
+    with pytest.raises(ValueError, match="actor_0_fc_1"):
+        mod.load_hac_weights(agent, bad, goal_z=0.5)
