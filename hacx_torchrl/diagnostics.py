@@ -33,6 +33,13 @@ def level_goal_space(agent: Hierarchy, index: int) -> tuple[GoalSpace, Callable[
     """The space level ``index``'s goals live in and the state projection onto it.
 
     The top level's goals are end goals, every other level's are subgoals.
+
+    Examples:
+        >>> import hacx_envs
+        >>> from hacx_torchrl import Hierarchy, preset
+        >>> agent = Hierarchy(preset("hac", levels=3), hacx_envs.load("ant", "four_rooms").task.hierarchy_spec)
+        >>> [level_goal_space(agent, i)[0].names for i in range(3)]
+        [('x', 'y', 'z', 'vx', 'vy'), ('x', 'y', 'z', 'vx', 'vy'), ('x', 'y')]
     """
     _check_index(agent, index)
     spec = agent.task_spec
