@@ -35,3 +35,37 @@ def test_rnd_curriculum_advances_on_point_spiral_maze(tmp_path):
     assert trainer.rnd_goal_map()[visited].mean() < 0.2
     train = log[log["kind"] == "train"]
     assert train["explore"].mean() == pytest.approx(0.6, abs=0.25)  # tau = 0.6 over 30 episodes
+
+
+def _pi_e_mean_x(known_side: float, tmp_path, seed: int = 0) -> float:
+    """Train a 2-level HACx on the point reacher with one half of the cage already "known" to RND."""
+    torch.manual_seed(seed)
+    env = GoalEnv(hacx_envs.load("point", "reacher", task_kwargs={"random": seed}))
+    agent = Hierarchy(preset("hacx", levels=2, horizon=10), env.hierarchy_spec)
+    eg = env.hierarchy_spec.end_goal
+    rnd = RNDCurriculum(input_low=eg.low, input_high=eg.high, phase_episodes=10**6, seed=seed)  # one phase
+    g = torch.Generator().manual_seed(seed)
+    pts = torch.rand(20000, 2, generator=g) * torch.tensor(eg.high - eg.low).float() + torch.tensor(eg.low).float()
+    pts[:, 0] = pts[:, 0].abs() * known_side
+    rnd.record(pts)
+    rnd.update()
+    assert bool(rnd.is_new(torch.tensor([[-5.0 * known_side, 0.0]]))) and not bool(rnd.is_new(torch.tensor([[5.0 * known_side, 0.0]])))
+    cfg = TrainerConfig(episodes=40, pretrain_episodes=5, batch_size=256, eval_every=10**6, test_episodes=1,
+                        checkpoint_every=0, progress=False, seed=seed)
+    trainer = Trainer(env, agent, cfg, run_dir=str(tmp_path / f"known_{known_side:+.0f}"), rnd=rnd)
+    trainer.train()
+    obs = trainer.buffers[-1].sample(2048)["observation"]
+    with torch.no_grad():
+        return float(agent.levels[-1].explore_actor.module(obs)[:, 0].mean())
+
+
+@pytest.mark.learning
+def test_pi_e_proposes_subgoals_on_the_rnd_new_side(tmp_path):
+    """HACx's exploration mechanism: pi_e learns to send the hierarchy where RND says "new".
+
+    The same seed twice, once with the left half of the cage known to RND and once with the
+    right half: pi_e's mean proposed x must follow the new half (measured: +5.1 vs -1.5 m).
+    """
+    torch.set_num_threads(1)
+    left_known, right_known = _pi_e_mean_x(-1.0, tmp_path), _pi_e_mean_x(+1.0, tmp_path)
+    assert left_known > 0 > right_known and left_known - right_known > 3.0, (left_known, right_known)
