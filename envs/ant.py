@@ -270,7 +270,7 @@ def open_field(time_limit=None, random=None, environment_kwargs=None, *, max_act
 @SUITE.add()
 def spiral_maze(time_limit=None, random=None, environment_kwargs=None, *, max_actions=None, gear=15.0,
                 goal_threshold=None, subgoal_threshold=None, flip_threshold=0.0,
-               subgoal_velocity=True) -> control.Environment:
+                subgoal_velocity=True) -> control.Environment:
     """The 51 m spiral; centre to the outer end, 366 m of corridor (3,000 actions)."""
     return _make(layouts.spiral_maze(), _DEFAULTS["spiral_maze"], time_limit, random, environment_kwargs,
                  max_actions, gear, goal_threshold, subgoal_threshold, flip_threshold, subgoal_velocity)

@@ -76,7 +76,7 @@ def hindsight_goal_stats(agent: Hierarchy, index: int, batch: TensorDictBase) ->
     return out
 
 
-def _inputs(level, batch: TensorDictBase, explore: bool) -> tuple[torch.Tensor, ...]:
+def _inputs(batch: TensorDictBase, explore: bool) -> tuple[torch.Tensor, ...]:
     obs = batch.get("observation")
     return (obs,) if explore else (obs, batch.get("goal"))
 
@@ -94,7 +94,7 @@ def actor_saturation(agent: Hierarchy, index: int, batch: TensorDictBase, *, tol
         raise ValueError(f"actor_saturation: tol must be in (0, 1), got {tol}")
     level = agent.levels[index]
     actor = _pick(level, explore, "explore_actor", "actor").module
-    action = actor(*_inputs(level, batch, explore))
+    action = actor(*_inputs(batch, explore))
     half = (level.action_high - level.action_low) / 2
     edge = torch.minimum(action - level.action_low, level.action_high - action)
     return float((edge <= tol * half).float().mean())
@@ -119,7 +119,7 @@ def q_action_spread(agent: Hierarchy, index: int, batch: TensorDictBase, *, num_
     level = agent.levels[index]
     actor = _pick(level, explore, "explore_actor", "actor").module
     critic = _pick(level, explore, "explore_critic", "critic").module
-    inputs = _inputs(level, batch, explore)
+    inputs = _inputs(batch, explore)
     n = inputs[0].shape[0]
     low, high = level.action_low, level.action_high
     u = torch.rand(num_actions, n, low.numel(), generator=generator)

@@ -94,9 +94,8 @@ def _check(parser: argparse.ArgumentParser, args: argparse.Namespace, task: str)
     if args.random_action_prob is not None and not 0.0 <= args.random_action_prob <= 1.0:
         parser.error(f"--random-action-prob must be in [0, 1], got {args.random_action_prob}")
     for name in ("episodes", "steps", "pretrain", "eval_every", "test_episodes", "batch_size", "updates", "rnd_phase"):
-        v = getattr(args, name)
-        if v is not None and v < (0 if name in ("episodes", "steps", "pretrain") else 1):
-            low = 0 if name in ("episodes", "steps", "pretrain") else 1
+        v, low = getattr(args, name), 0 if name in ("episodes", "steps", "pretrain") else 1
+        if v is not None and v < low:
             parser.error(f"--{name.replace('_', '-')} must be >= {low}, got {v}")
     if args.checkpoint_every < 0:
         parser.error(f"--checkpoint-every must be >= 0, got {args.checkpoint_every}")
@@ -124,7 +123,9 @@ def build_run(task: str, args: argparse.Namespace, seed: int, run_dir: str) -> T
     # limit (as in the flat baseline of the HAC code), not the per-level H of a hierarchy.
     horizon = args.horizon if args.levels > 1 else env.hierarchy_spec.max_actions
     overrides = {"tau": args.tau}
+    # getattr: a namespace rebuilt from an older config.json may lack these fields
     noise, random_prob = getattr(args, "noise", None), getattr(args, "random_action_prob", None)
+    pretrain = getattr(args, "pretrain", None)
     if noise is not None:
         overrides["noise"] = noise[0] if len(noise) == 1 else list(noise)
     if random_prob is not None:
@@ -135,8 +136,7 @@ def build_run(task: str, args: argparse.Namespace, seed: int, run_dir: str) -> T
         eg = env.hierarchy_spec.end_goal
         rnd = RNDCurriculum(input_low=eg.low, input_high=eg.high, phase_episodes=args.rnd_phase, seed=seed)
     cfg = TrainerConfig(
-        episodes=args.episodes, max_steps=args.steps, pretrain_episodes=getattr(args, "pretrain", None) if getattr(args, "pretrain", None) is not None
-        else DOMAIN_DEFAULTS[task]["pretrain"],
+        episodes=args.episodes, max_steps=args.steps, pretrain_episodes=DOMAIN_DEFAULTS[task]["pretrain"] if pretrain is None else pretrain,
         updates=args.updates, batch_size=args.batch_size, eval_every=args.eval_every,
         test_episodes=args.test_episodes, checkpoint_every=args.checkpoint_every, seed=seed,
         progress=not args.no_progress,
