@@ -13,6 +13,7 @@ import json
 import logging
 import os
 import sys
+import types
 from typing import Sequence
 
 import torch
@@ -23,7 +24,7 @@ from hacx_torchrl.hierarchy import PRESETS, Hierarchy, preset
 from hacx_torchrl.rnd import RNDCurriculum
 from hacx_torchrl.trainer import Trainer, TrainerConfig
 
-__all__ = ["DOMAIN_DEFAULTS", "build_parser", "main", "build_run"]
+__all__ = ["DOMAIN_DEFAULTS", "build_parser", "main", "build_run", "rebuild_run"]
 
 # Per domain: training episodes (budget), HAC pre-training episodes, and RND phase length.
 # HAC's four rooms ran 1,000+ episodes with 30 pre-training episodes; the long domains'
@@ -142,6 +143,17 @@ def build_run(task: str, args: argparse.Namespace, seed: int, run_dir: str) -> T
         progress=not args.no_progress,
     )
     return Trainer(env, hierarchy, cfg, run_dir=run_dir, rnd=rnd, run_config=run_config(task, args, seed))
+
+
+def rebuild_run(run_dir: str) -> Trainer:
+    """The trainer of a saved run folder, composed from its ``config.json`` (call ``load_checkpoint`` next).
+
+    Fields a folder's ``config.json`` predates take their defaults.
+    """
+    with open(os.path.join(run_dir, "config.json")) as f:
+        cfg = json.load(f)
+    args = types.SimpleNamespace(**cfg, checkpoint_every=0, no_progress=True)
+    return build_run(cfg["task"], args, cfg["seed"], run_dir)
 
 
 def _claim(parser: argparse.ArgumentParser, run_dir: str, config: dict, resume: bool) -> None:

@@ -10,15 +10,12 @@ Example:
 """
 
 import argparse
-import json
 import logging
-import os
-import types
 
 import torch
 
 from hacx_torchrl.diagnostics import actor_saturation, greedy_reach, hindsight_goal_stats, q_action_spread
-from hacx_torchrl.experiment import build_run
+from hacx_torchrl.experiment import rebuild_run
 
 if __name__ == "__main__":
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
@@ -33,9 +30,7 @@ if __name__ == "__main__":
     torch.set_num_threads(1)
     logging.getLogger("torchrl").setLevel(logging.WARNING)  # no INFO line per replay storage
     torch.manual_seed(0)
-    with open(os.path.join(args.run, "config.json")) as f:
-        cfg = json.load(f)
-    trainer = build_run(cfg["task"], types.SimpleNamespace(**cfg, checkpoint_every=0, no_progress=True), cfg["seed"], args.run)
+    trainer = rebuild_run(args.run)
     if not trainer.load_checkpoint():
         p.error(f"run: {args.run} has no checkpoint")
     agent = trainer.agent

@@ -5,11 +5,8 @@ Example:
 """
 
 import argparse
-import json
-import os
-import types
 
-from hacx_torchrl.experiment import build_run
+from hacx_torchrl.experiment import rebuild_run
 from hacx_torchrl.figures import render_episode
 
 if __name__ == "__main__":
@@ -20,10 +17,7 @@ if __name__ == "__main__":
     p.add_argument("--camera", default="top", choices=["top", "track"])
     p.add_argument("--stride", type=int, default=1, help="render every n-th primitive action")
     args = p.parse_args()
-    with open(os.path.join(args.run, "config.json")) as f:
-        cfg = json.load(f)
-    ns = types.SimpleNamespace(**cfg, checkpoint_every=0, no_progress=True)
-    trainer = build_run(cfg["task"], ns, cfg["seed"], args.run)
+    trainer = rebuild_run(args.run)
     if not trainer.load_checkpoint():
         p.error(f"run: {args.run} has no checkpoint")
     print(render_episode(trainer.collector, args.out, size=args.size, camera=args.camera, stride=args.stride))

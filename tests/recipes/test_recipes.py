@@ -70,7 +70,7 @@ def test_bad_input_exit_code_2_and_nothing_written(tmp_path, args, message):
 
 
 def test_noise_random_and_pretrain_flags_reach_the_run(tmp_path):
-    from hacx_torchrl.experiment import _check, _claim, build_parser, build_run, run_config
+    from hacx_torchrl.experiment import _check, _claim, build_parser, build_run, rebuild_run, run_config
 
     parser = build_parser("reacher")
     argv = ["--walker", "point", "--levels", "2", "--noise", "0.1", "0.3", "--random-action-prob", "0.2", "--pretrain", "0",
@@ -91,10 +91,7 @@ def test_noise_random_and_pretrain_flags_reach_the_run(tmp_path):
     (tmp_path / "old").mkdir()
     (tmp_path / "old" / "config.json").write_text(json.dumps(old))
     _claim(parser, str(tmp_path / "old"), config, resume=True)  # no SystemExit
-    import types
-
-    rebuilt = build_run("reacher", types.SimpleNamespace(**old, checkpoint_every=0, no_progress=True), 0,
-                        str(tmp_path / "old"))  # what video.py and diagnose.py do with a saved run
+    rebuilt = rebuild_run(str(tmp_path / "old"))  # what video.py and diagnose.py do with a saved run
     assert rebuilt.config.pretrain_episodes == 25 and rebuilt.env.hierarchy_spec.subgoal.dim == 2
 
 
