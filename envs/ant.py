@@ -252,9 +252,10 @@ def _make(
 @SUITE.add()
 def four_rooms(time_limit=None, random=None, environment_kwargs=None, *, max_actions=None, gear=15.0,
                goal_threshold=None, subgoal_threshold=None, flip_threshold=0.0,
-               subgoal_velocity=True) -> control.Environment:
-    """HAC's four rooms; bottom-left room to top-right room (700 actions)."""
-    return _make(layouts.four_rooms(), _DEFAULTS["four_rooms"], time_limit, random, environment_kwargs,
+               subgoal_velocity=True, rooms="diagonal") -> control.Environment:
+    """HAC's four rooms (700 actions); ``rooms``: ``"diagonal"`` (the paper's task, bottom-left
+    room to top-right room) or ``"random"`` (HAC's: random goal room, start in another)."""
+    return _make(layouts.four_rooms(rooms), _DEFAULTS["four_rooms"], time_limit, random, environment_kwargs,
                  max_actions, gear, goal_threshold, subgoal_threshold, flip_threshold, subgoal_velocity)
 
 

@@ -29,6 +29,7 @@ __all__ = [
     "shortest_path",
     "path_length",
     "four_rooms",
+    "FOUR_ROOMS_TASKS",
     "open_field",
     "spiral_maze",
     "reacher",
@@ -70,6 +71,10 @@ class Layout:
 
     ``min_distance`` > 0 makes :meth:`sample_start` resample the start until its
     distance to the goal exceeds it (HAC's reacher rule; the goal is drawn first).
+
+    ``rooms`` (HAC's four-rooms task): when given, the goal is drawn in a uniformly
+    chosen room and the start in a uniformly chosen *other* room; ``start`` and
+    ``goal`` are then the bounding box of the rooms (for plots and distances).
     """
 
     name: str
@@ -79,9 +84,13 @@ class Layout:
     goal: Region
     min_distance: float = 0.0
     wall_half_height: float = 0.5
+    rooms: tuple[Region, ...] = ()
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "walls", np.asarray(self.walls, dtype=np.float64).reshape(-1, 4))
+        object.__setattr__(self, "rooms", tuple(self.rooms))
+        if len(self.rooms) == 1:
+            raise ValueError("Layout: rooms needs at least two regions (start and goal rooms differ)")
 
     @property
     def low(self) -> np.ndarray:
@@ -99,10 +108,19 @@ class Layout:
             return float(self.half_size)
         return float(np.max(np.abs(self.walls[:, :2]) + self.walls[:, 2:]))
 
+    def room_of(self, xy: np.ndarray) -> int:
+        """Index of the first room containing ``xy``, or -1 (no rooms, or outside every room)."""
+        return next((i for i, room in enumerate(self.rooms) if room.contains(xy)), -1)
+
     def sample_goal(self, random: np.random.RandomState) -> np.ndarray:
+        if self.rooms:
+            return self.rooms[random.randint(len(self.rooms))].sample(random)
         return self.goal.sample(random)
 
     def sample_start(self, random: np.random.RandomState, goal: np.ndarray) -> np.ndarray:
+        if self.rooms:  # HAC: a uniformly chosen room other than the goal's
+            others = [i for i in range(len(self.rooms)) if i != self.room_of(goal)]
+            return self.rooms[others[random.randint(len(others))]].sample(random)
         while True:
             start = self.start.sample(random)
             if np.linalg.norm(start - goal) > self.min_distance:
@@ -233,8 +251,20 @@ def _cage(inner: float, thickness: float = 0.25) -> list[tuple[float, float, flo
     return [(0.0, c, long, thickness), (0.0, -c, long, thickness), (c, 0.0, thickness, inner), (-c, 0.0, thickness, inner)]
 
 
-def four_rooms() -> Layout:
-    """HAC's ant four rooms (16 x 16 m, 3 m doorways); start bottom-left, goal top-right (paper)."""
+#: ``four_rooms(rooms=...)`` values: the paper's fixed task or HAC's random room pairs.
+FOUR_ROOMS_TASKS = ("diagonal", "random")
+
+
+def four_rooms(rooms: str = "diagonal") -> Layout:
+    """HAC's ant four rooms (16 x 16 m, 3 m doorways).
+
+    ``rooms="diagonal"`` (the paper's task): start in a 1 m square in the bottom-left room,
+    goal in one in the top-right room. ``rooms="random"`` (HAC's four-rooms task): goal in
+    a uniformly chosen room, start in one of the other three, each (x, y) uniform in
+    ``[3, 6.5]^2`` with the room's signs (LEVY ``AFR3/environment.py``).
+    """
+    if rooms not in FOUR_ROOMS_TASKS:
+        raise ValueError(f"four_rooms: rooms must be one of {FOUR_ROOMS_TASKS}, got {rooms!r}")
     walls = _cage(8.0) + [
         (0.0, 0.0, 0.5, 3.5),  # centre cross, vertical arm
         (0.0, 0.0, 3.5, 0.5),  # centre cross, horizontal arm
@@ -243,6 +273,12 @@ def four_rooms() -> Layout:
         (0.0, 7.25, 0.5, 0.75),
         (0.0, -7.25, 0.5, 0.75),
     ]
+    if rooms == "random":
+        signs = np.array([(1, 1), (-1, 1), (-1, -1), (1, -1)], dtype=np.float64)  # quadrants I-IV
+        regions = tuple(Region(np.minimum(3.0 * s, 6.5 * s), np.maximum(3.0 * s, 6.5 * s)) for s in signs)
+        box = Region([-6.5, -6.5], [6.5, 6.5])
+        return Layout(name="four_rooms", walls=walls, half_size=8.0, start=box, goal=box,
+                      wall_half_height=1.0, rooms=regions)
     return Layout(
         name="four_rooms",
         walls=walls,

@@ -163,9 +163,11 @@ def _make(
 
 @SUITE.add()
 def four_rooms(time_limit=None, random=None, environment_kwargs=None, *, max_actions=None,
-               goal_threshold=None, subgoal_threshold=None, subgoal_velocity=False) -> control.Environment:
-    """HAC's four rooms; bottom-left room to top-right room (200 actions)."""
-    return _make(layouts.four_rooms(), _DEFAULTS["four_rooms"], time_limit, random, environment_kwargs,
+               goal_threshold=None, subgoal_threshold=None, subgoal_velocity=False,
+               rooms="diagonal") -> control.Environment:
+    """HAC's four rooms (200 actions); ``rooms``: ``"diagonal"`` (the paper's task, bottom-left
+    room to top-right room) or ``"random"`` (HAC's: random goal room, start in another)."""
+    return _make(layouts.four_rooms(rooms), _DEFAULTS["four_rooms"], time_limit, random, environment_kwargs,
                  max_actions, goal_threshold, subgoal_threshold, subgoal_velocity)
 
 

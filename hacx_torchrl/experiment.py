@@ -65,6 +65,10 @@ def build_parser(task: str) -> argparse.ArgumentParser:
     p.add_argument("--subgoal-velocity", default=None, choices=["on", "off"],
                    help="velocity targets in the subgoals (default: the walker's: ant on, HAC's (x, y, z, vx, vy); "
                         "point off); ant off = (x, y, z)")
+    if task == "four_rooms":
+        p.add_argument("--rooms", default="diagonal", choices=list(hacx_envs.layouts.FOUR_ROOMS_TASKS),
+                       help="diagonal: the paper's bottom-left to top-right task (default); random: HAC's task, "
+                            "a random goal room and a start in another room")
     p.add_argument("--rnd-phase", type=int, default=None, help="HACx/rnd: episodes per RND curriculum phase")
     p.add_argument("--checkpoint-every", type=int, default=50, help="training episodes between checkpoints")
     p.add_argument("--out", default=None, help="output folder (default: runs/<task>/<walker>_<method>)")
@@ -108,7 +112,7 @@ def _check(parser: argparse.ArgumentParser, args: argparse.Namespace, task: str)
 
 def run_config(task: str, args: argparse.Namespace, seed: int) -> dict:
     keys = ("method", "walker", "levels", "horizon", "episodes", "steps", "eval_every", "test_episodes",
-            "batch_size", "updates", "tau", "rnd_phase", "noise", "random_action_prob", "pretrain", "subgoal_velocity")
+            "batch_size", "updates", "tau", "rnd_phase", "noise", "random_action_prob", "pretrain", "subgoal_velocity", "rooms")
     # getattr with a default: a run folder's config.json from before a field existed rebuilds as well
     return {"task": task, "seed": seed, **{k: getattr(args, k, None) for k in keys}}
 
@@ -118,6 +122,8 @@ def build_run(task: str, args: argparse.Namespace, seed: int, run_dir: str) -> T
     task_kwargs = {"random": seed}
     if getattr(args, "subgoal_velocity", None) is not None:
         task_kwargs["subgoal_velocity"] = args.subgoal_velocity == "on"
+    if getattr(args, "rooms", None) is not None:
+        task_kwargs["rooms"] = args.rooms
     env = GoalEnv(hacx_envs.load(args.walker, task, task_kwargs=task_kwargs))
     torch.manual_seed(seed)
     # A one-level agent's only level runs the whole episode: its H is the episode's action
@@ -171,7 +177,7 @@ def _claim(parser: argparse.ArgumentParser, run_dir: str, config: dict, resume: 
         parser.error(f"--out: {run_dir} already holds a run ({old.get('method')}, seed {old.get('seed')}); "
                      "pass --resume to continue it or choose another folder")
     fixed = ("task", "method", "walker", "levels", "horizon", "seed", "tau", "rnd_phase", "batch_size", "updates",
-             "noise", "random_action_prob", "pretrain", "subgoal_velocity")
+             "noise", "random_action_prob", "pretrain", "subgoal_velocity", "rooms")
     # fields added after a run was made (absent from its config.json) are not compared
     changed = {k: (old.get(k), config[k]) for k in fixed if k in old and old[k] != config[k]}
     if changed:

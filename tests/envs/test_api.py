@@ -243,3 +243,17 @@ def test_cameras_top_first_then_track():
 def test_importing_hacx_envs_does_not_import_torch():
     code = "import sys, hacx_envs; hacx_envs.load('point', 'reacher'); assert 'torch' not in sys.modules"
     subprocess.run([sys.executable, "-c", code], check=True)
+
+
+@pytest.mark.parametrize("domain", ["ant", "point"])
+def test_random_rooms_task_starts_and_ends_in_different_rooms(domain):
+    env = hacx_envs.load(domain, "four_rooms", task_kwargs={"random": 0, "rooms": "random"})
+    layout = env.task.layout
+    pairs = set()
+    for _ in range(30):
+        ts = env.reset()
+        start, goal = ts.observation["state"][:2], ts.observation["goal"]
+        pairs.add((layout.room_of(goal), layout.room_of(start)))
+    assert all(g != s and g >= 0 and s >= 0 for g, s in pairs) and len(pairs) >= 6
+    with pytest.raises(ValueError, match="rooms must be one of"):
+        hacx_envs.load(domain, "four_rooms", task_kwargs={"rooms": "nope"})

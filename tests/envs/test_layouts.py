@@ -107,3 +107,40 @@ def test_occupancy_grid_indexing():
     with pytest.raises(ValueError, match="unreachable"):
         blocked = layouts.OccupancyGrid(np.eye(4, dtype=bool), np.zeros(2), 1.0)
         layouts.shortest_path(blocked, [0.5, 0.5], [3.5, 3.5])
+
+
+def test_random_rooms_draw_every_ordered_room_pair_and_never_one_room():
+    layout = layouts.four_rooms(rooms="random")
+    random = np.random.RandomState(0)
+    counts = np.zeros((4, 4), int)
+    for _ in range(2400):
+        goal = layout.sample_goal(random)
+        start = layout.sample_start(random, goal)
+        g, s = layout.room_of(goal), layout.room_of(start)
+        assert g >= 0 and s >= 0, (goal, start)  # inside HAC's [3, 6.5]^2 room regions
+        counts[g, s] += 1
+    assert np.all(np.diag(counts) == 0)
+    off = counts[~np.eye(4, dtype=bool)]
+    # 12 ordered pairs, each with probability 1/4 * 1/3: 200 expected, binomial std ~13.5
+    assert off.min() > 140 and off.max() < 260, counts
+    # HAC's regions: |x|, |y| in [3, 6.5], one room per quadrant
+    for room, signs in zip(layout.rooms, [(1, 1), (-1, 1), (-1, -1), (1, -1)]):
+        assert np.allclose(np.abs(room.low) + np.abs(room.high), 9.5)
+        assert np.allclose(np.sign(room.low + room.high), signs)
+
+
+def test_diagonal_rooms_is_the_default_and_unchanged():
+    default, diagonal = layouts.four_rooms(), layouts.four_rooms(rooms="diagonal")
+    assert default.rooms == () and diagonal.rooms == ()
+    a, b = np.random.RandomState(3), np.random.RandomState(3)
+    for _ in range(50):
+        goal = default.sample_goal(a)
+        assert np.array_equal(goal, diagonal.sample_goal(b))
+        assert np.array_equal(default.sample_start(a, goal), diagonal.sample_start(b, goal))
+        assert default.goal.contains(goal)
+    assert np.allclose(default.start.low, -5.5) and np.allclose(default.goal.high, 5.5)
+
+
+def test_four_rooms_refuses_an_unknown_task():
+    with pytest.raises(ValueError, match=r"rooms must be one of \('diagonal', 'random'\)"):
+        layouts.four_rooms(rooms="diag")
