@@ -24,7 +24,7 @@ from hacx_torchrl.hierarchy import PRESETS, Hierarchy, preset
 from hacx_torchrl.rnd import RNDCurriculum
 from hacx_torchrl.trainer import Trainer, TrainerConfig
 
-__all__ = ["DOMAIN_DEFAULTS", "build_parser", "main", "build_run", "rebuild_run"]
+__all__ = ["DOMAIN_DEFAULTS", "WALKER_DEFAULTS", "build_parser", "main", "build_run", "rebuild_run"]
 
 # Per domain: training episodes (budget), HAC pre-training episodes, and RND phase length.
 # HAC's four rooms ran 1,000+ episodes with 30 pre-training episodes; the long domains'
@@ -35,6 +35,19 @@ DOMAIN_DEFAULTS: dict[str, dict] = {
     "spiral_maze": dict(episodes=1000, pretrain=30, rnd_phase=20),
     "reacher": dict(episodes=1000, pretrain=25, rnd_phase=20),
 }
+
+# Per walker: the exploration settings that learned on it here. The ant uses HAC's 2019
+# settings (noise 0.1 on every level and for every method, random actions 0.2, no
+# pre-training): with them the 3-level ant reacher learns (HAC 46 %, HACx 58 % at 500
+# episodes), with HAC's final ones (noise 0.2, random 0.3, pre-training 25/30) it did not
+# (2 % at 400); HACx's growing noise would give level 1's subgoals the velocity noise that
+# keeps level 0 from walking (docs/algorithm.md "Exploration settings"). The point keeps the
+# presets' and HAC's final settings, which learned on it. Explicit flags override these.
+WALKER_DEFAULTS: dict[str, dict] = {
+    "ant": dict(noise=[0.1], random_action_prob=0.2, pretrain=0),
+    "point": dict(),
+}
+_EXPLORATION_FIELDS = ("noise", "random_action_prob", "pretrain")
 
 
 def build_parser(task: str) -> argparse.ArgumentParser:
@@ -57,11 +70,14 @@ def build_parser(task: str) -> argparse.ArgumentParser:
     p.add_argument("--tau", type=float, default=0.6, help="HACx: probability of pi_e per episode (paper: 0.6)")
     p.add_argument("--noise", type=float, nargs="+", default=None,
                    help="Gaussian noise std as a fraction of the half-range: one value or one per level, bottom "
-                        "first (default: the preset's; HAC final 0.2, HAC 2019 0.1)")
+                        "first (default: ant 0.1 on every level, HAC 2019; point: the preset's, HAC final 0.2, "
+                        "hacx 0.1 + 0.1 per level)")
     p.add_argument("--random-action-prob", type=float, default=None,
-                   help="probability of a uniform random action in training (default: 0.3, HAC final; HAC 2019: 0.2)")
+                   help="probability of a uniform random action in training (default: ant 0.2, HAC 2019; "
+                        "point 0.3, HAC final)")
     p.add_argument("--pretrain", type=int, default=None,
-                   help="episodes collected before learning starts (default: HAC's 30, reacher 25; HAC 2019: 0)")
+                   help="episodes collected before learning starts (default: ant 0, HAC 2019; point HAC's 30, "
+                        "reacher 25). HAC's final ant settings: --noise 0.2 --random-action-prob 0.3 --pretrain 30")
     p.add_argument("--subgoal-velocity", default=None, choices=["on", "off"],
                    help="velocity targets in the subgoals (default: the walker's: ant on, HAC's (x, y, z, vx, vy); "
                         "point off); ant off = (x, y, z)")
@@ -78,6 +94,32 @@ def build_parser(task: str) -> argparse.ArgumentParser:
     return p
 
 
+def run_dirs(args: argparse.Namespace) -> list[str]:
+    """One folder per seed: ``--out`` itself for one seed, ``--out/seed_<n>`` for several."""
+    return [args.out if len(args.seed) == 1 else os.path.join(args.out, f"seed_{s}") for s in args.seed]
+
+
+def _exploration_defaults(args: argparse.Namespace) -> None:
+    """Fill unset exploration flags: from the saved run on --resume, else the walker's defaults.
+
+    A resumed run keeps the settings it was made with, also a run made before the walker
+    defaults existed (its ``None`` still means the preset's values).
+    """
+    saved = None
+    if args.resume:
+        path = os.path.join(run_dirs(args)[0], "config.json")
+        if os.path.exists(path):
+            with open(path) as f:
+                saved = json.load(f)
+    for name in _EXPLORATION_FIELDS:
+        if getattr(args, name) is not None:
+            continue
+        if saved is not None:
+            setattr(args, name, saved.get(name))
+        elif name in WALKER_DEFAULTS[args.walker]:
+            setattr(args, name, WALKER_DEFAULTS[args.walker][name])
+
+
 def _check(parser: argparse.ArgumentParser, args: argparse.Namespace, task: str) -> None:
     d = DOMAIN_DEFAULTS[task]
     if args.levels is None:
@@ -86,6 +128,9 @@ def _check(parser: argparse.ArgumentParser, args: argparse.Namespace, task: str)
         args.episodes = d["episodes"]
     if args.rnd_phase is None:
         args.rnd_phase = d["rnd_phase"]
+    if args.out is None:
+        args.out = os.path.join("runs", task, f"{args.walker}_{args.method}")
+    _exploration_defaults(args)
     if args.pretrain is None:
         args.pretrain = d["pretrain"]
     if args.levels < 1:
@@ -106,8 +151,6 @@ def _check(parser: argparse.ArgumentParser, args: argparse.Namespace, task: str)
         parser.error(f"--checkpoint-every must be >= 0, got {args.checkpoint_every}")
     if not 0.0 <= args.tau <= 1.0:
         parser.error(f"--tau must be in [0, 1], got {args.tau}")
-    if args.out is None:
-        args.out = os.path.join("runs", task, f"{args.walker}_{args.method}")
 
 
 def run_config(task: str, args: argparse.Namespace, seed: int) -> dict:
@@ -191,7 +234,7 @@ def main(task: str, argv: Sequence[str] | None = None) -> list[str]:
     parser = build_parser(task)
     args = parser.parse_args(argv)
     _check(parser, args, task)
-    dirs = [args.out if len(args.seed) == 1 else os.path.join(args.out, f"seed_{s}") for s in args.seed]
+    dirs = run_dirs(args)
     for seed, run_dir in zip(args.seed, dirs):
         _claim(parser, run_dir, run_config(task, args, seed), args.resume)
     for seed, run_dir in zip(args.seed, dirs):

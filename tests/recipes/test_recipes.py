@@ -231,3 +231,38 @@ def test_hac_reference_policy_loads_levys_layout_and_folds_the_goal_z(tmp_path):
     bad = dict(weights, **{"actor_0_fc_1.weights": rng.normal(size=(30, 64))})
     with pytest.raises(ValueError, match="actor_0_fc_1"):
         mod.load_hac_weights(agent, bad, goal_z=0.5)
+
+
+@pytest.mark.parametrize("method", ["hacx", "hac", "chac", "rnd"])
+def test_ant_defaults_are_the_settings_that_learned_and_point_keeps_the_presets(tmp_path, method):
+    from hacx_torchrl.experiment import _check, build_parser, build_run
+    from hacx_torchrl.hierarchy import preset
+
+    parser = build_parser("four_rooms")
+    ant = parser.parse_args(["--walker", "ant", "--method", method, "--levels", "1" if method == "rnd" else "3"])
+    _check(parser, ant, "four_rooms")
+    assert (ant.noise, ant.random_action_prob, ant.pretrain) == ([0.1], 0.2, 0)  # HAC's 2019 settings
+    trainer = build_run("four_rooms", ant, 0, str(tmp_path / "ant"))
+    assert all(lvl.noise == 0.1 and lvl.random_action_prob == 0.2 for lvl in trainer.agent.levels)
+    assert trainer.config.pretrain_episodes == 0
+    point = parser.parse_args(["--walker", "point", "--method", method, "--levels", "1" if method == "rnd" else "3"])
+    _check(parser, point, "four_rooms")
+    assert (point.noise, point.random_action_prob, point.pretrain) == (None, None, 30)
+    expected = preset(method, levels=1 if method == "rnd" else 3)
+    trainer = build_run("four_rooms", point, 0, str(tmp_path / "point"))
+    assert [lvl.noise for lvl in trainer.agent.levels] == expected.per_level("noise")
+    # HAC's final settings stay reachable by flags
+    final = parser.parse_args(["--walker", "ant", "--noise", "0.2", "--random-action-prob", "0.3", "--pretrain", "30"])
+    _check(parser, final, "four_rooms")
+    assert (final.noise, final.random_action_prob, final.pretrain) == ([0.2], 0.3, 30)
+
+
+def test_resume_keeps_the_saved_exploration_settings(tmp_path):
+    from hacx_torchrl.experiment import _check, build_parser
+
+    parser = build_parser("four_rooms")
+    (tmp_path / "old").mkdir()  # an ant run made before the walker defaults: None = the preset's
+    (tmp_path / "old" / "config.json").write_text(json.dumps({"noise": None, "random_action_prob": None, "pretrain": 30}))
+    args = parser.parse_args(["--walker", "ant", "--out", str(tmp_path / "old"), "--resume"])
+    _check(parser, args, "four_rooms")
+    assert (args.noise, args.random_action_prob, args.pretrain) == (None, None, 30)
