@@ -32,8 +32,13 @@ def load_runs(run_dirs: Sequence[str]) -> pd.DataFrame:
     return pd.concat(frames, ignore_index=True)
 
 
-def plot_learning_curves(run_dirs: Sequence[str], path: str, x: str = "episode") -> str:
-    """Mean +- 1 std over seeds per method of the average closest distance and the success rate."""
+def plot_learning_curves(run_dirs: Sequence[str], path: str, x: str = "episode",
+                         reference: dict[str, tuple[Sequence[float], Sequence[float]]] | None = None) -> str:
+    """Mean +- 1 std over seeds per method of the average closest distance and the success rate.
+
+    ``reference``: label -> (episodes, success rates) of published curves (e.g. HAC's own
+    log), drawn as dashed lines with markers on the success panel.
+    """
     df = load_runs(run_dirs)
     fig, axes = plt.subplots(1, 2, figsize=(10, 3.8))
     for method, g in df.groupby("method"):
@@ -42,10 +47,14 @@ def plot_learning_curves(run_dirs: Sequence[str], path: str, x: str = "episode")
             m, s = stats[(col, "mean")], stats[(col, "std")]
             ax.plot(stats.index, m, label=f"{method} (n={g['seed'].nunique()})")
             ax.fill_between(stats.index, m - s, m + s, alpha=0.25)
+    for label, (episodes, success) in (reference or {}).items():
+        axes[1].plot(episodes, success, "k--o", ms=4, lw=1, label=label)
     task = ", ".join(sorted({f"{w} {t}" for w, t in zip(df["walker"], df["task"])}))
     axes[0].set(xlabel=x, ylabel="avg closest distance to goal", title=task)
     axes[1].set(xlabel=x, ylabel="test success rate", ylim=(-0.02, 1.02))
     axes[0].legend()
+    if reference:
+        axes[1].legend()
     fig.tight_layout()
     fig.savefig(path, dpi=110)
     plt.close(fig)

@@ -13,6 +13,15 @@ import pandas as pd
 from hacx_torchrl.figures import load_runs, plot_learning_curves
 
 
+# HAC's logged test success (reference notes, section F), drawn on the groups that repeat its
+# configuration: entry k is the success after k x 100 training episodes unless listed.
+HAC_LOGS = {
+    "ant_four_rooms_random_3_levels": ("HAC's log (3 levels, 2019 settings)", ([500, 1000], [0.47, 0.75])),
+    "ant_reacher_3_levels_hac2019": ("HAC's log (3 levels, 2019 settings)",
+                                     ([0, 100, 200, 300, 400, 500, 600, 700, 800], [0, .02, .04, .08, .47, .59, .77, .79, .89])),
+}
+
+
 def mean_std(values: pd.Series, digits: int) -> str:
     """``mean ± std`` over seeds (population std: a seed set, not a sample)."""
     return f"{values.mean():.{digits}f} ± {values.std(ddof=0):.{digits}f}"
@@ -30,7 +39,8 @@ if __name__ == "__main__":
         if not dirs:
             continue
         name = os.path.basename(group)
-        plot_learning_curves(dirs, os.path.join(args.figures, f"{name}.png"))
+        ref = dict([HAC_LOGS[name]]) if name in HAC_LOGS else None
+        plot_learning_curves(dirs, os.path.join(args.figures, f"{name}.png"), reference=ref)
         evals = load_runs(dirs)
         for method, g in evals.groupby("method"):
             last = g.sort_values("episode").groupby("run").tail(1)

@@ -34,3 +34,23 @@ def test_render_episode_gif_shows_markers(tmp_path):
     assert gif.n_frames == 4  # 12 actions, every 3rd
     assert np.asarray(gif.convert("RGB")).std() > 1  # not blank
     assert col.on_step is None
+
+
+def test_plot_learning_curves_overlays_a_published_curve(tmp_path):
+    import json
+
+    import pandas as pd
+
+    from hacx_torchrl.figures import plot_learning_curves
+
+    dirs = []
+    for seed in (0, 1):
+        d = tmp_path / f"seed_{seed}"
+        d.mkdir()
+        (d / "config.json").write_text(json.dumps({"method": "hac", "task": "four_rooms", "walker": "ant", "seed": seed}))
+        pd.DataFrame({"episode": [0, 100, 100], "kind": ["eval", "train", "eval"], "success": [0.0, 0.0, 0.2 + seed / 10],
+                      "closest_distance": [9.0, 8.0, 5.0]}).to_csv(d / "log.csv", index=False)
+        dirs.append(str(d))
+    plain = plot_learning_curves(dirs, str(tmp_path / "plain.png"))
+    ref = plot_learning_curves(dirs, str(tmp_path / "ref.png"), reference={"HAC's log": ([0, 100], [0.0, 0.5])})
+    assert os.path.getsize(plain) > 1000 and open(plain, "rb").read() != open(ref, "rb").read()
