@@ -8,19 +8,20 @@ ts = env.reset(); ts.observation["state"], ts.observation["goal"]
 ```
 
 Domains: ``ant`` (HAC's ant) and ``point`` (a cheap ball twin); tasks in each:
-``four_rooms``, ``open_field``, ``spiral_maze``, ``reacher``. No torch here.
+``four_rooms``, ``open_field``, ``spiral_maze``, ``reacher``, and :func:`make_task` for
+your own maze. No torch here.
 """
 
 from __future__ import annotations
 
-from typing import Any, Optional
+from typing import Any, Optional, Sequence, Union
 
 from dm_control.rl import control
 
 from . import ant, layouts, point
 from .goal_spec import GoalSpace, HierarchySpec
 
-__all__ = ["load", "ALL_TASKS", "TASKS_BY_DOMAIN", "GoalSpace", "HierarchySpec", "layouts", "ant", "point"]
+__all__ = ["load", "make_task", "ALL_TASKS", "TASKS_BY_DOMAIN", "GoalSpace", "HierarchySpec", "layouts", "ant", "point"]
 
 _DOMAINS = {"ant": ant, "point": point}
 
@@ -64,3 +65,45 @@ def load(
     if environment_kwargs is not None:
         task_kwargs["environment_kwargs"] = environment_kwargs
     return domain.SUITE[task_name](**task_kwargs)
+
+
+def make_task(
+    walker: str,
+    layout: Union[layouts.Layout, str, Sequence[str]],
+    *,
+    cell: Optional[float] = None,
+    time_limit: Optional[float] = None,
+    random=None,
+    environment_kwargs: Optional[dict[str, Any]] = None,
+    **task_kwargs: Any,
+) -> control.Environment:
+    """A navigation task for ``walker`` in your own layout, with its hierarchy spec as the built-in tasks'.
+
+    Args:
+      walker: ``"ant"`` or ``"point"``.
+      layout: a :class:`~hacx_envs.layouts.Layout`, or a text grid (``#`` wall, ``.`` free,
+        ``S`` start cells, ``G`` goal cells; a text may begin with ``cell: <m>`` and
+        ``name: <name>`` lines) read by :func:`~hacx_envs.layouts.grid_layout` with the
+        walker's ``CLEARANCE`` (start and goal drawn that far from walls).
+      cell: a grid's cell size in metres (or its ``cell:`` line).
+      time_limit, random, environment_kwargs: as the suite's factories.
+      task_kwargs: the walker's ``make_task`` options: ``max_actions`` (default: 5x the
+        actions the shortest path takes at the walker's speed), thresholds,
+        ``subgoal_velocity``; point: ``speed``; ant: ``gear``, ``flip_threshold``.
+
+    Raises:
+      ValueError: one line, for an unknown walker or a bad layout (no start, no goal, an
+        unreachable goal, a region too close to a wall, ...).
+
+    >>> env = make_task("point", "cell: 2\\n#######\\n#S.#.G#\\n#.....#\\n#######", speed=0.2, random=0)
+    >>> env.task.layout.half_size, env.task.layout.start.low.tolist()  # 7 x 7 cells of 2 m; S shrunk by 0.5 m
+    (5.0, [-4.5, 1.5])
+    """
+    if walker not in _DOMAINS:
+        raise ValueError(f"Walker {walker!r} does not exist; valid walkers: {sorted(_DOMAINS)}")
+    module = _DOMAINS[walker]
+    if not isinstance(layout, layouts.Layout):
+        layout = layouts.grid_layout(layout, cell, clearance=module.CLEARANCE)
+    elif cell is not None:
+        raise ValueError("make_task: cell is for text grids; a Layout has its walls already")
+    return module.make_task(layout, time_limit, random, environment_kwargs, **task_kwargs)

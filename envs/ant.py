@@ -26,7 +26,7 @@ from dm_control.utils import containers
 
 from . import arena, layouts
 from .goal_spec import GoalSpace, HierarchySpec
-from .navigation import NavigationTask, resolve_max_actions, time_limit_seconds
+from .navigation import NavigationTask, check_layout, path_max_actions, resolve_max_actions, time_limit_seconds
 
 SUITE = containers.TaggedTasks()
 
@@ -37,6 +37,12 @@ INIT_HEIGHT = 0.55
 INIT_JOINTS = np.array([0.0, 1.0, 0.0, -1.0, 0.0, -1.0, 0.0, 1.0])
 SUBGOAL_Z_MAX = 1.0
 SUBGOAL_V_MAX = 3.0
+# m per action of HAC's released ant policies in this env: level 0 walking straight 0.18-0.20
+# (four-rooms policy), their greedy episodes' paths 0.19-0.22; docs/envs.md "Point speed".
+METRES_PER_ACTION = 0.2
+# Distance the torso's centre keeps from walls in a custom layout: the legs reach 0.95 m in
+# HAC's initial pose.
+CLEARANCE = 1.0
 
 
 @dataclasses.dataclass(frozen=True)
@@ -284,4 +290,21 @@ def reacher(time_limit=None, random=None, environment_kwargs=None, *, max_action
     """HAC's ant reacher cage; start and goal anywhere in +-9.5, > 8 m apart (500 actions)."""
     layout = layouts.reacher(half_width=half_width, sample_range=sample_range, min_distance=min_distance)
     return _make(layout, _DEFAULTS["reacher"], time_limit, random, environment_kwargs,
+                 max_actions, gear, goal_threshold, subgoal_threshold, flip_threshold, subgoal_velocity)
+
+
+def make_task(layout: layouts.Layout, time_limit=None, random=None, environment_kwargs=None, *, max_actions=None,
+              gear=15.0, goal_threshold=None, subgoal_threshold=None, flip_threshold=0.0,
+              subgoal_velocity=True) -> control.Environment:
+    """A task in a custom ``layout`` (use ``hacx_envs.make_task`` for text grids).
+
+    Thresholds as ``four_rooms`` (HAC's); ``max_actions`` by default ``navigation.PATH_BUDGET``
+    x the actions the layout's shortest path takes at ``METRES_PER_ACTION``. Refuses
+    (``ValueError``) start or goal regions within ``CLEARANCE`` of a wall and goals the ant
+    cannot reach.
+    """
+    length = check_layout(layout, CLEARANCE)
+    if max_actions is None and time_limit is None:
+        max_actions = path_max_actions(length, METRES_PER_ACTION)
+    return _make(layout, _DEFAULTS["four_rooms"], time_limit, random, environment_kwargs,
                  max_actions, gear, goal_threshold, subgoal_threshold, flip_threshold, subgoal_velocity)

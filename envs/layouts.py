@@ -25,6 +25,8 @@ __all__ = [
     "Layout",
     "OccupancyGrid",
     "boxes_from_grid",
+    "grid_layout",
+    "GRID_CHARS",
     "occupancy_grid",
     "shortest_path",
     "path_length",
@@ -162,6 +164,131 @@ def boxes_from_grid(rows: Sequence[str], cell: float, wall: str = "#") -> np.nda
             cy = ((n_rows - 1) / 2 - (r + r1) / 2) * cell
             boxes.append((cx, cy, (c1 - c + 1) * cell / 2, (r1 - r + 1) * cell / 2))
     return np.array(boxes, dtype=np.float64).reshape(-1, 4)
+
+
+#: Characters of a text grid: wall, free, start cell, goal cell.
+GRID_CHARS = "#.SG"
+_GRID_KEYS = ("cell", "name")
+
+
+def _parse_grid_text(text: str) -> tuple[list[str], dict[str, str]]:
+    """Rows and ``key: value`` header lines (before the first row) of a grid's text."""
+    rows, header = [], {}
+    for line in text.splitlines():
+        line = line.rstrip()
+        if not line:
+            continue
+        if not rows and ":" in line:
+            key, value = (part.strip() for part in line.split(":", 1))
+            if key not in _GRID_KEYS:
+                raise ValueError(f"layout grid: unknown header {key!r}; allowed: {', '.join(_GRID_KEYS)}")
+            header[key] = value
+        else:
+            rows.append(line)
+    return rows, header
+
+
+def _cell_box(cells: np.ndarray, mark: str, what: str) -> tuple[int, int, int, int]:
+    """(r0, r1, c0, c1) of the one filled rectangle of ``mark`` cells, or ValueError."""
+    r, c = np.nonzero(cells == mark)
+    if r.size == 0:
+        raise ValueError(f"layout grid: no {what}; mark its cells with {mark!r}")
+    box = (int(r.min()), int(r.max()), int(c.min()), int(c.max()))
+    if r.size != (box[1] - box[0] + 1) * (box[3] - box[2] + 1):
+        raise ValueError(f"layout grid: the {what} cells {mark!r} must form one filled rectangle")
+    return box
+
+
+def _connected(free: np.ndarray, a: tuple[int, int], b: tuple[int, int]) -> bool:
+    """Whether cell ``b`` is reachable from ``a`` through 4-connected ``free`` cells."""
+    seen, queue = {a}, collections.deque([a])
+    while queue:
+        r, c = queue.popleft()
+        if (r, c) == b:
+            return True
+        for v in ((r + 1, c), (r - 1, c), (r, c + 1), (r, c - 1)):
+            if free[v] and v not in seen:  # the border is walls: no index leaves the grid
+                seen.add(v)
+                queue.append(v)
+    return False
+
+
+def grid_layout(
+    grid: str | Sequence[str], cell: float | None = None, *, clearance: float = 0.0, name: str | None = None,
+    wall_half_height: float = 0.5,
+) -> Layout:
+    r"""A :class:`Layout` from a text grid of square cells: ``#`` wall, ``.`` free, ``S`` start, ``G`` goal.
+
+    ``grid`` is a sequence of rows or a text whose first lines may be ``cell: <m>`` and
+    ``name: <name>`` headers (the format of the recipes' ``--layout FILE``). Row 0 is the
+    top (largest y); the grid is centred on the origin and padded with walls to a square.
+    The border must be walls. ``S`` and ``G`` cells each form one filled rectangle; the
+    start and goal regions are those rectangles shrunk by ``clearance`` metres on every
+    side (so a robot of that reach never starts inside a wall). The goal must be reachable
+    from the start through side-by-side free cells. Bad grids raise ``ValueError`` with a
+    one-line message.
+
+    >>> maze = grid_layout("cell: 2\n#####\n#S.G#\n#####", clearance=0.5)
+    >>> maze.half_size, maze.start.low.tolist(), maze.goal.high.tolist()
+    (3.0, [-2.5, -0.5], [2.5, 0.5])
+    """
+    if isinstance(grid, str):
+        rows, header = _parse_grid_text(grid)
+        if "cell" in header:
+            try:
+                header_cell = float(header["cell"])
+            except ValueError:
+                raise ValueError(f"layout grid: cell must be a number of metres, got {header['cell']!r}") from None
+            if cell is not None and float(cell) != header_cell:
+                raise ValueError(f"layout grid: cell given twice ({cell} and the header's {header_cell})")
+            cell = header_cell
+        name = header.get("name", name)
+    else:
+        rows = [str(row) for row in grid]
+    if cell is None:
+        raise ValueError("layout grid: no cell size; give cell= or a 'cell: <m>' header line")
+    cell = float(cell)
+    if not (np.isfinite(cell) and cell > 0):
+        raise ValueError(f"layout grid: cell must be > 0 metres, got {cell}")
+    if len(rows) < 3 or len({len(row) for row in rows}) != 1:
+        raise ValueError(f"layout grid: needs >= 3 rows of one length, got lengths {[len(row) for row in rows]}")
+    cells = np.array([list(row) for row in rows])
+    bad = ~np.isin(cells, list(GRID_CHARS))
+    if bad.any():
+        r, c = np.argwhere(bad)[0]
+        raise ValueError(f"layout grid: row {r} column {c} is {str(cells[r, c])!r}; allowed: {' '.join(GRID_CHARS)}")
+    border = np.concatenate((cells[0], cells[-1], cells[:, 0], cells[:, -1]))
+    if np.any(border != "#"):
+        raise ValueError("layout grid: the border (first and last row and column) must be walls '#'")
+    start, goal = _cell_box(cells, "S", "start"), _cell_box(cells, "G", "goal")
+    free = cells != "#"
+    if not _connected(free, (start[0], start[2]), (goal[0], goal[2])):
+        raise ValueError("layout grid: the goal 'G' is unreachable from the start 'S' through free cells")
+    n_rows, n_cols = cells.shape
+    n = max(n_rows, n_cols)
+    top, left = (n - n_rows) // 2, (n - n_cols) // 2
+    square = np.full((n, n), "#")
+    square[top : top + n_rows, left : left + n_cols] = np.where(free, ".", "#")
+
+    def region(box: tuple[int, int, int, int], what: str) -> Region:
+        r0, r1, c0, c1 = box
+        x0 = (left + c0 - n / 2) * cell + clearance
+        x1 = (left + c1 + 1 - n / 2) * cell - clearance
+        y0 = (n / 2 - top - r1 - 1) * cell + clearance
+        y1 = (n / 2 - top - r0) * cell - clearance
+        if x0 > x1 or y0 > y1:
+            raise ValueError(f"layout grid: the {what} cells are narrower than twice the robot's clearance "
+                             f"{clearance:g} m; mark more cells or use a larger cell")
+        return Region([x0, y0], [x1, y1])
+
+    return Layout(
+        name=name or "grid",
+        walls=boxes_from_grid(["".join(row) for row in square], cell),
+        half_size=(n - 2) / 2 * cell,
+        start=region(start, "start"),
+        goal=region(goal, "goal"),
+        wall_half_height=wall_half_height,
+    )
 
 
 @dataclasses.dataclass(frozen=True, eq=False)

@@ -10,7 +10,7 @@ from dm_control import mujoco
 from dm_control.suite import base
 from dm_env import specs
 
-from . import arena
+from . import arena, layouts
 from .goal_spec import HierarchySpec
 from .layouts import Layout
 
@@ -34,6 +34,58 @@ def resolve_max_actions(max_actions: Optional[int], time_limit: Optional[float],
     if time_limit is not None:
         return max(1, int(np.ceil(time_limit / CONTROL_TIMESTEP - 1e-9)))
     return int(default if max_actions is None else max_actions)
+
+
+# A custom layout's default episode length: this many times the actions its shortest path takes.
+PATH_BUDGET = 5
+_MAX_BFS_CELLS = 1000  # per side: the reachability check stays well under a second
+
+
+def _region_wall_distance(region: layouts.Region, layout: Layout) -> float:
+    """Smallest distance from a point of ``region`` to a wall box or the interior's edge."""
+    edge = float(np.min(np.concatenate((region.low + layout.half_size, layout.half_size - region.high))))
+    for cx, cy, hx, hy in layout.walls:
+        wall = layouts.Region([cx - hx, cy - hy], [cx + hx, cy + hy])
+        edge = min(edge, region.distance_to(wall))
+    return edge
+
+
+def check_layout(layout: Layout, clearance: float) -> float:
+    """Check a custom layout for a robot that keeps ``clearance`` m from walls; returns a path length.
+
+    Refuses (``ValueError``, one line) a start, goal or room region closer than
+    ``clearance`` to a wall, or a goal the robot cannot reach: an 8-connected BFS on a
+    grid of ``clearance / 4`` cells (coarser on layouts over 1,000 cells wide) whose
+    walls are inflated by ``clearance`` minus a cell. Returns that path's length from the
+    start region's centre to the goal region's centre plus both regions' half-diagonals
+    (an upper bound of the straight distance within them; the first room to the farthest
+    other room for room layouts), in metres.
+    """
+    named = [(f"room {i}", r) for i, r in enumerate(layout.rooms)] or [("start", layout.start), ("goal", layout.goal)]
+    for what, region in named:
+        d = _region_wall_distance(region, layout)
+        if d < clearance - 1e-9:
+            raise ValueError(f"layout {layout.name!r}: the {what} region comes within {d:.2f} m of a wall; "
+                             f"the robot needs {clearance:g} m")
+    cell = max(clearance / 4, 2 * layout.half_size / _MAX_BFS_CELLS)
+    grid = layouts.occupancy_grid(layout, cell=cell, margin=max(0.0, clearance - cell))
+    regions = [r for _, r in named]
+    longest = 0.0
+    for other in regions[1:]:
+        a, b = regions[0], other
+        try:
+            path = layouts.shortest_path(grid, (a.low + a.high) / 2, (b.low + b.high) / 2, diagonal=True)
+        except ValueError:
+            raise ValueError(f"layout {layout.name!r}: the goal is unreachable from the start for a robot that "
+                             f"keeps {clearance:g} m from walls") from None
+        reach = layouts.path_length(path) + sum(float(np.linalg.norm(r.high - r.low)) / 2 for r in (a, b))
+        longest = max(longest, reach)
+    return longest
+
+
+def path_max_actions(length: float, metres_per_action: float) -> int:
+    """A custom layout's default episode length: ``PATH_BUDGET`` x the actions ``length`` takes."""
+    return max(1, int(np.ceil(PATH_BUDGET * length / metres_per_action - 1e-9)))
 
 
 class NavigationTask(base.Task):

@@ -13,3 +13,15 @@ def rollout_states(env, actions: np.ndarray) -> np.ndarray:
         if ts.last():
             break
     return np.array(states)
+
+
+# A user's maze: 2 m cells, a wall with a gap between the start room (left) and the goal (right).
+USER_GRID = """cell: 2
+name: user_maze
+#########
+#SS.#...#
+#SS.#.GG#
+#...#.GG#
+#.......#
+#########
+"""

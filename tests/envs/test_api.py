@@ -1,16 +1,18 @@
 """Registry, specs, projections, reward, termination, episode length, determinism, markers."""
 
+import dataclasses
 import pickle
+import re
 import subprocess
 import sys
 
 import dm_env
 import numpy as np
 import pytest
-from envs_helpers import rollout_states
+from envs_helpers import USER_GRID, rollout_states
 
 import hacx_envs
-from hacx_envs import ant, arena, navigation, point
+from hacx_envs import ant, arena, layouts, navigation, point
 
 TASKS = ("four_rooms", "open_field", "spiral_maze", "reacher")
 
@@ -257,3 +259,80 @@ def test_random_rooms_task_starts_and_ends_in_different_rooms(domain):
     assert all(g != s and g >= 0 and s >= 0 for g, s in pairs) and len(pairs) >= 6
     with pytest.raises(ValueError, match="rooms must be one of"):
         hacx_envs.load(domain, "four_rooms", task_kwargs={"rooms": "nope"})
+
+
+# -- make_task: your own maze -----------------------------------------------------------------
+
+
+def _spec_fields(spec):
+    spaces = [(s.low.tolist(), s.high.tolist(), s.threshold.tolist(), s.names) for s in (spec.end_goal, spec.subgoal)]
+    return (spec.state_dim, spec.action_low.tolist(), spec.action_high.tolist(), spaces,
+            spec.project_end_goal, spec.project_subgoal)
+
+
+@pytest.mark.parametrize("walker", ["ant", "point"])
+@pytest.mark.parametrize("rooms", ["diagonal", "random"])
+def test_make_task_derives_the_hierarchy_spec_as_the_built_in_tasks(walker, rooms):
+    built_in = hacx_envs.load(walker, "four_rooms", task_kwargs={"rooms": rooms}).task.hierarchy_spec
+    custom = hacx_envs.make_task(walker, layouts.four_rooms(rooms), max_actions=123).task.hierarchy_spec
+    assert _spec_fields(custom) == _spec_fields(built_in) and custom.max_actions == 123
+
+
+@pytest.mark.parametrize("walker", ["ant", "point"])
+def test_user_grid_loads_and_its_start_and_goal_regions_are_honoured(walker):
+    env = hacx_envs.make_task(walker, USER_GRID, random=0)
+    layout = env.task.layout
+    clearance = (ant if walker == "ant" else point).CLEARANCE
+    assert layout.name == "user_maze" and layout.half_size == 7.0
+    # the S and G rectangles ([-7, -3] x [1, 5] and [3, 7] x [-1, 3]) shrunk by the clearance
+    c = clearance
+    assert np.allclose(layout.start.low, [-7 + c, 1 + c]) and np.allclose(layout.goal.high, [7 - c, 3 - c])
+    for _ in range(20):
+        ts = env.reset()
+        xy = ts.observation["state"][:2]
+        assert layout.start.contains(xy) and layout.goal.contains(ts.observation["goal"])
+        assert layout.is_free(xy, margin=clearance - 1e-9)
+
+
+@pytest.mark.parametrize("speed", [1.0, 0.2])
+def test_user_grid_walls_block_the_point(speed):
+    env = hacx_envs.make_task("point", USER_GRID, random=0, speed=speed, max_actions=500)
+    env.reset()
+    env.physics.data.qpos[:] = (-3.0, 2.0)  # left of the wall column x in [-1, 1], y in [-1, 5]
+    env.physics.data.qvel[:] = 0.0
+    for _ in range(40):  # >= 8 m of push at the slow speed
+        state = env.step(np.array([1.0, 0.0])).observation["state"]
+    assert point.RADIUS - 0.1 <= -1.0 - state[0] <= point.RADIUS + 0.01 and np.isclose(state[1], 2.0)
+
+
+def test_default_max_actions_is_five_times_the_shortest_path():
+    corridor = "cell: 2\n#########\n#S.....G#\n#########"
+    # Point (clearance 0.5): S and G are 1 m squares centred at x = -6 and 6; the BFS cells
+    # (0.125 m, origin -7) of those centres lie at -5.9375 and 6.0625, so the path is 12 m,
+    # plus both half-diagonals: L = 12 + sqrt(2) = 13.414 m; 5 L / speed actions, rounded up.
+    assert hacx_envs.make_task("point", corridor).task.hierarchy_spec.max_actions == 68
+    assert hacx_envs.make_task("point", corridor, speed=0.2).task.hierarchy_spec.max_actions == 336
+    # Ant (clearance 1): S and G shrink to the points -6 and 6; BFS cells of 0.25 m: 12 m at 0.2 m per action.
+    assert ant.METRES_PER_ACTION == 0.2
+    assert hacx_envs.make_task("ant", corridor).task.hierarchy_spec.max_actions == 300
+    assert hacx_envs.make_task("point", corridor, max_actions=7).task.hierarchy_spec.max_actions == 7
+
+
+def test_bad_custom_tasks_are_refused_with_one_line():
+    # A 1.2 m corridor: the ball passes, the ant (1 m clearance, 1.5 m corridors) does not.
+    narrow = "cell: 1.2\n##########\n#SS####GG#\n#SS....GG#\n##########"
+    assert hacx_envs.make_task("point", narrow).task.layout.name == "grid"
+    cases = [
+        (("ant", narrow), {}, "unreachable from the start for a robot that keeps 1 m"),
+        (("point", "cell: 1\n#####\n#S#G#\n#####"), {}, "unreachable"),
+        (("point", "cell: 1\n#####\n#..G#\n#####"), {}, "no start"),
+        (("robot", USER_GRID), {}, "Walker 'robot' does not exist"),
+        (("point", layouts.four_rooms()), {"cell": 2.0}, "cell is for text grids"),
+    ]
+    # 0.3 m left of the centre cross (x >= -0.5)
+    touching = dataclasses.replace(layouts.four_rooms(), start=layouts.Region([-1.0, -3.0], [-0.8, -2.0]))
+    cases.append((("point", touching), {}, "start region comes within 0.30 m of a wall; the robot needs 0.5 m"))
+    for args, kwargs, message in cases:
+        with pytest.raises(ValueError, match=re.escape(message)) as info:
+            hacx_envs.make_task(*args, **kwargs)
+        assert "\n" not in str(info.value)

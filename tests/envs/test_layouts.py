@@ -1,7 +1,10 @@
 """Geometry of the wall layouts (pure numpy)."""
 
+import re
+
 import numpy as np
 import pytest
+from envs_helpers import USER_GRID
 
 from hacx_envs import layouts
 
@@ -144,3 +147,55 @@ def test_diagonal_rooms_is_the_default_and_unchanged():
 def test_four_rooms_refuses_an_unknown_task():
     with pytest.raises(ValueError, match=r"rooms must be one of \('diagonal', 'random'\)"):
         layouts.four_rooms(rooms="diag")
+
+
+def test_user_grid_walls_regions_and_square_padding():
+    maze = layouts.grid_layout(USER_GRID, clearance=0.5)
+    assert maze.name == "user_maze"
+    # 6 x 9 cells are padded with wall rows to 9 x 9 (one on top, two below): 18 m square,
+    # interior +-7 m (inner faces of the outer ring).
+    assert maze.half_size == 7.0
+    rows = USER_GRID.splitlines()[2:]
+    padded = ["#" * 9] + rows + ["#" * 9] * 2
+    expected = np.array([[ch == "#" for ch in r] for r in padded])
+    assert np.array_equal(_rasterise(maze.walls, 9, 9, 2.0), expected)
+    # S: rows 1-2, columns 1-2 -> x in [-7, -3], y in [-1 + 2 * 2, 5 - 0] = [1, 5]; shrunk by 0.5 m.
+    assert np.allclose(maze.start.low, [-6.5, 1.5]) and np.allclose(maze.start.high, [-3.5, 4.5])
+    # G: rows 2-3, columns 6-7 -> x in [3, 7], y in [-1, 3].
+    assert np.allclose(maze.goal.low, [3.5, -0.5]) and np.allclose(maze.goal.high, [6.5, 2.5])
+    assert np.all(maze.is_free(np.array([maze.start.low, maze.start.high, maze.goal.low, maze.goal.high]), 0.5))
+
+
+def test_grid_rows_and_cell_argument_equal_the_header_form():
+    rows = USER_GRID.splitlines()[2:]
+    a, b = layouts.grid_layout(rows, 2.0), layouts.grid_layout(USER_GRID)
+    assert np.array_equal(a.walls, b.walls) and np.array_equal(a.start.low, b.start.low) and a.name == "grid"
+
+
+@pytest.mark.parametrize(
+    "grid,message",
+    [
+        ("cell: 1\n#####\n#..G#\n#####", "no start"),
+        ("cell: 1\n#####\n#S..#\n#####", "no goal"),
+        ("cell: 1\n#####\n#S#G#\n#####", "unreachable"),
+        ("cell: 1\n######\n#S.S.#\n#...G#\n######", "one filled rectangle"),
+        ("cell: 1\n#####\n#S.G.\n#####", "border"),
+        ("cell: 1\n#####\n#S?G#\n#####", "row 1 column 2 is '?'"),
+        ("cell: 1\n#####\n#S.G#\n####", "one length"),
+        ("#####\n#S.G#\n#####", "no cell size"),
+        ("cell: -1\n#####\n#S.G#\n#####", "cell must be > 0"),
+        ("cell: wide\n#####\n#S.G#\n#####", "cell must be a number"),
+        ("size: 1\n#####\n#S.G#\n#####", "unknown header 'size'"),
+    ],
+)
+def test_bad_grids_are_refused_with_one_line(grid, message):
+    with pytest.raises(ValueError, match=re.escape(message)) as info:
+        layouts.grid_layout(grid)
+    assert "\n" not in str(info.value)
+
+
+def test_grid_cell_twice_and_start_too_small_for_the_clearance():
+    with pytest.raises(ValueError, match="cell given twice"):
+        layouts.grid_layout("cell: 1\n#####\n#S.G#\n#####", 2.0)
+    with pytest.raises(ValueError, match="narrower than twice the robot's clearance 1 m"):
+        layouts.grid_layout("cell: 1.5\n#####\n#S.G#\n#####", clearance=1.0)
