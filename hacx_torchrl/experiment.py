@@ -11,6 +11,7 @@ import argparse
 import dataclasses
 import json
 import logging
+import math
 import os
 import sys
 import types
@@ -34,6 +35,7 @@ DOMAIN_DEFAULTS: dict[str, dict] = {
     "open_field": dict(episodes=1000, pretrain=30, rnd_phase=20),
     "spiral_maze": dict(episodes=1000, pretrain=30, rnd_phase=20),
     "reacher": dict(episodes=1000, pretrain=25, rnd_phase=20),
+    "maze": dict(episodes=1000, pretrain=30, rnd_phase=20),  # recipes/maze.py: a --layout FILE of your own
 }
 
 # Per walker: the exploration settings that learned on it here. The ant uses HAC's 2019
@@ -81,6 +83,13 @@ def build_parser(task: str) -> argparse.ArgumentParser:
     p.add_argument("--subgoal-velocity", default=None, choices=["on", "off"],
                    help="velocity targets in the subgoals (default: the walker's: ant on, HAC's (x, y, z, vx, vy); "
                         "point off); ant off = (x, y, z)")
+    p.add_argument("--point-speed", type=float, default=None,
+                   help="point only: metres per action at full force (default 1.0; 0.2 moves as far per action "
+                        "as HAC's trained ant; unset episode lengths scale by 1 / speed)")
+    if task == "maze":
+        p.add_argument("--layout", required=True, metavar="FILE",
+                       help="a text grid: '#' wall, '.' free, 'S' start cells, 'G' goal cells, after a "
+                            "'cell: <metres>' line (docs/envs.md 'Your own maze')")
     if task == "four_rooms":
         p.add_argument("--rooms", default="diagonal", choices=list(hacx_envs.layouts.FOUR_ROOMS_TASKS),
                        help="diagonal: the paper's bottom-left to top-right task (default); random: HAC's task, "
@@ -151,23 +160,46 @@ def _check(parser: argparse.ArgumentParser, args: argparse.Namespace, task: str)
         parser.error(f"--checkpoint-every must be >= 0, got {args.checkpoint_every}")
     if not 0.0 <= args.tau <= 1.0:
         parser.error(f"--tau must be in [0, 1], got {args.tau}")
+    if args.point_speed is not None and args.walker != "point":
+        parser.error(f"--point-speed is for --walker point only, got --walker {args.walker}")
+    if args.point_speed is not None and not (math.isfinite(args.point_speed) and args.point_speed > 0):
+        parser.error(f"--point-speed must be a number of metres > 0, got {args.point_speed}")
+    if task == "maze":
+        try:
+            with open(args.layout) as f:
+                args.layout_grid = f.read()
+            _make_env(task, args, seed=0)  # refuses a bad grid before anything is written
+        except OSError as e:
+            parser.error(f"--layout: cannot read {args.layout}: {e.strerror}")
+        except ValueError as e:
+            parser.error(f"--layout {args.layout}: {e}")
 
 
 def run_config(task: str, args: argparse.Namespace, seed: int) -> dict:
     keys = ("method", "walker", "levels", "horizon", "episodes", "steps", "eval_every", "test_episodes",
-            "batch_size", "updates", "tau", "rnd_phase", "noise", "random_action_prob", "pretrain", "subgoal_velocity", "rooms")
+            "batch_size", "updates", "tau", "rnd_phase", "noise", "random_action_prob", "pretrain", "subgoal_velocity", "rooms", "point_speed",
+            "layout", "layout_grid")
     # getattr with a default: a run folder's config.json from before a field existed rebuilds as well
     return {"task": task, "seed": seed, **{k: getattr(args, k, None) for k in keys}}
 
 
-def build_run(task: str, args: argparse.Namespace, seed: int, run_dir: str) -> Trainer:
-    """Compose the components of one run (one seed)."""
+def _make_env(task: str, args: argparse.Namespace, seed: int):
+    """The dm_control environment of a run: a built-in task, or ``maze``'s grid (``args.layout_grid``)."""
     task_kwargs = {"random": seed}
     if getattr(args, "subgoal_velocity", None) is not None:
         task_kwargs["subgoal_velocity"] = args.subgoal_velocity == "on"
     if getattr(args, "rooms", None) is not None:
         task_kwargs["rooms"] = args.rooms
-    env = GoalEnv(hacx_envs.load(args.walker, task, task_kwargs=task_kwargs))
+    if getattr(args, "point_speed", None) is not None:
+        task_kwargs["speed"] = args.point_speed
+    if task == "maze":
+        return hacx_envs.make_task(args.walker, args.layout_grid, **task_kwargs)
+    return hacx_envs.load(args.walker, task, task_kwargs=task_kwargs)
+
+
+def build_run(task: str, args: argparse.Namespace, seed: int, run_dir: str) -> Trainer:
+    """Compose the components of one run (one seed)."""
+    env = GoalEnv(_make_env(task, args, seed))
     torch.manual_seed(seed)
     # A one-level agent's only level runs the whole episode: its H is the episode's action
     # limit (as in the flat baseline of the HAC code), not the per-level H of a hierarchy.
@@ -220,7 +252,7 @@ def _claim(parser: argparse.ArgumentParser, run_dir: str, config: dict, resume: 
         parser.error(f"--out: {run_dir} already holds a run ({old.get('method')}, seed {old.get('seed')}); "
                      "pass --resume to continue it or choose another folder")
     fixed = ("task", "method", "walker", "levels", "horizon", "seed", "tau", "rnd_phase", "batch_size", "updates",
-             "noise", "random_action_prob", "pretrain", "subgoal_velocity", "rooms")
+             "noise", "random_action_prob", "pretrain", "subgoal_velocity", "rooms", "point_speed", "layout_grid")
     # fields added after a run was made (absent from its config.json) are not compared
     changed = {k: (old.get(k), config[k]) for k in fixed if k in old and old[k] != config[k]}
     if changed:

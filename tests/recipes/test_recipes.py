@@ -266,3 +266,55 @@ def test_resume_keeps_the_saved_exploration_settings(tmp_path):
     args = parser.parse_args(["--walker", "ant", "--out", str(tmp_path / "old"), "--resume"])
     _check(parser, args, "four_rooms")
     assert (args.noise, args.random_action_prob, args.pretrain) == (None, None, 30)
+
+
+def test_maze_recipe_trains_in_a_layout_file_and_records_it(tmp_path):
+    out = run("maze.py", *TINY, "--layout", "recipes/mazes/small_maze.txt", "--point-speed", "0.2", "--episodes", "1",
+              "--out", str(tmp_path / "run"))
+    assert out.returncode == 0, out.stderr[-2000:]
+    config = json.loads((tmp_path / "run" / "config.json").read_text())
+    with open(os.path.join(ROOT, "recipes", "mazes", "small_maze.txt")) as f:
+        assert config["task"] == "maze" and config["point_speed"] == 0.2 and config["layout_grid"] == f.read()
+    from hacx_torchrl.experiment import rebuild_run
+
+    env = rebuild_run(str(tmp_path / "run")).env  # the grid text travels in config.json, not the file's path
+    assert env.base_env.task.layout.name == "small_maze" and env.hierarchy_spec.max_actions == 794
+    # --resume with another speed or another grid is another run
+    faster = run("maze.py", *TINY, "--layout", "recipes/mazes/small_maze.txt", "--point-speed", "0.5", "--episodes", "1",
+                 "--out", str(tmp_path / "run"), "--resume")
+    assert faster.returncode == 2 and "point_speed" in faster.stderr
+    other = tmp_path / "other.txt"
+    other.write_text("cell: 2\n#####\n#S.G#\n#####\n")
+    moved = run("maze.py", *TINY, "--layout", str(other), "--point-speed", "0.2", "--out", str(tmp_path / "run"), "--resume")
+    assert moved.returncode == 2 and "layout_grid" in moved.stderr
+
+
+def test_point_speed_reaches_the_env_and_the_config(tmp_path):
+    from hacx_torchrl.experiment import _check, build_parser, build_run, run_config
+
+    parser = build_parser("spiral_maze")
+    args = parser.parse_args(["--walker", "point", "--point-speed", "0.2", "--levels", "2"])
+    _check(parser, args, "spiral_maze")
+    trainer = build_run("spiral_maze", args, 0, str(tmp_path / "run"))
+    assert trainer.env.hierarchy_spec.max_actions == 5000  # 1,000 / 0.2
+    assert run_config("spiral_maze", args, 0)["point_speed"] == 0.2
+
+
+@pytest.mark.parametrize(
+    "script, args, message",
+    [
+        ("reacher.py", ["--walker", "ant", "--point-speed", "0.2"], "--point-speed is for --walker point only"),
+        ("reacher.py", ["--walker", "point", "--point-speed", "0"], "--point-speed must be a number of metres > 0"),
+        ("maze.py", ["--walker", "point"], "the following arguments are required: --layout"),
+        ("maze.py", ["--walker", "point", "--layout", "no_such_file.txt"], "--layout: cannot read no_such_file.txt"),
+        ("maze.py", ["--walker", "point", "--layout", "BAD"], "no start; mark its cells with 'S'"),
+        ("maze.py", ["--walker", "ant", "--layout", "recipes/mazes/small_maze.txt"], "narrower than twice"),
+    ],
+)
+def test_speed_and_layout_bad_input_exit_code_2_and_nothing_written(tmp_path, script, args, message):
+    bad = tmp_path / "bad.txt"
+    bad.write_text("cell: 1\n#####\n#..G#\n#####\n")
+    args = [str(bad) if a == "BAD" else a for a in args]
+    out = run(script, *args, "--out", str(tmp_path / "run"))
+    assert out.returncode == 2 and message in out.stderr and len(out.stderr.strip().splitlines()[-1]) > 0
+    assert not (tmp_path / "run").exists()
