@@ -37,8 +37,8 @@ INIT_HEIGHT = 0.55
 INIT_JOINTS = np.array([0.0, 1.0, 0.0, -1.0, 0.0, -1.0, 0.0, 1.0])
 SUBGOAL_Z_MAX = 1.0
 SUBGOAL_V_MAX = 3.0
-# m per action of HAC's released ant policies in this env: level 0 walking straight 0.18-0.20
-# (four-rooms policy), their greedy episodes' paths 0.19-0.22; docs/envs.md "Point speed".
+# m per action of HAC's released ant policies in this env: level 0 walking straight 0.18
+# (four-rooms policy), their greedy episodes' paths 0.20-0.21; docs/envs.md "Point speed".
 METRES_PER_ACTION = 0.2
 # Distance the torso's centre keeps from walls in a custom layout: the legs reach 0.95 m in
 # HAC's initial pose.

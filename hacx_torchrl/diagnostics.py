@@ -21,7 +21,8 @@ from hacx_torchrl.goal_env import GoalEnv
 from hacx_torchrl.hierarchy import Hierarchy
 from hacx_torchrl.transition import TransitionType
 
-__all__ = ["level_goal_space", "hindsight_goal_stats", "actor_saturation", "q_action_spread", "greedy_reach"]
+__all__ = ["level_goal_space", "hindsight_goal_stats", "actor_saturation", "q_action_spread", "greedy_reach",
+           "walking_speed"]
 
 
 def _check_index(agent: Hierarchy, index: int) -> None:
@@ -186,4 +187,46 @@ def greedy_reach(env: GoalEnv, agent: Hierarchy, offsets: Sequence[Sequence[floa
             acc += (start, final, start - final, reached)
         acc /= trials
         results.append(dict(zip(("start_distance", "final_distance", "progress", "reached"), acc.tolist())))
+    return results
+
+
+def walking_speed(env: GoalEnv, agent: Hierarchy, directions: int = 8, *, actions: int = 150, warmup: int = 50,
+                  lead: float = 1.5) -> list[dict[str, float]]:
+    """How far the greedy bottom level walks per action in a straight line (the robot's cruising speed).
+
+    For each of ``directions`` headings (evenly spaced from +x), after a reset level 0's
+    subgoal is kept ``lead`` m ahead of the robot's progress along the heading (its other
+    coordinates, e.g. the ant's height and velocities, stay the start state's, as in
+    :func:`greedy_reach`) for ``actions`` actions. The speed is the progress along the heading
+    from action ``warmup`` to the end, per action, so the start from rest does not count.
+    Walls stop a walk: use an open arena (e.g. the ``open_field`` task; the agent may be
+    built for another task of the same walker) whose episodes last ``actions`` or more.
+
+    Returns:
+        one dict per heading: ``heading`` (degrees), ``speed`` (m per action) and
+        ``lateral`` (final distance off the line, m).
+    """
+    if directions < 1 or not 0 <= warmup < actions:
+        raise ValueError(f"walking_speed: need directions >= 1 and 0 <= warmup < actions, got {directions}, "
+                         f"{warmup}, {actions}")
+    if env.hierarchy_spec.max_actions < actions:
+        raise ValueError(f"walking_speed: the env's episodes last {env.hierarchy_spec.max_actions} actions, "
+                         f"fewer than actions={actions}")
+    space, project = level_goal_space(agent, 0)
+    actor = agent.levels[0].actor.module.numpy_snapshot()
+    results = []
+    for angle in np.linspace(0.0, 2 * np.pi, directions, endpoint=False):
+        heading = np.array([np.cos(angle), np.sin(angle)])
+        state, _ = env.reset_numpy()
+        goal = project(state).astype(np.float64)
+        origin = goal[:2].copy()
+        along = np.empty(actions + 1)
+        along[0] = 0.0
+        for t in range(actions):
+            goal[:2] = origin + (along[t] + lead) * heading
+            state = env.step_numpy(actor(state, goal))
+            along[t + 1] = (project(state)[:2] - origin) @ heading
+        off = project(state)[:2] - origin - along[-1] * heading
+        results.append(dict(heading=float(np.degrees(angle)), speed=float((along[-1] - along[warmup]) / (actions - warmup)),
+                            lateral=float(np.linalg.norm(off))))
     return results

@@ -7,7 +7,8 @@ collector's greedy test mode and ``hacx_torchrl.diagnostics``, what a level that
 code trained does in our env: a check of the env (physics, state layout, projections,
 thresholds) and of the test protocol that does not depend on our training.
 
-Convert a checkpoint to ``.npz`` once (needs tensorflow; not a dependency of this project):
+Convert a checkpoint to ``.npz`` once with ``recipes/hac_checkpoint_to_npz.py`` (no tensorflow), or
+with tensorflow (not a dependency of this project):
 
     python -c "import sys, numpy as np, tensorflow as tf; r = tf.train.load_checkpoint(sys.argv[1]); \\
       np.savez(sys.argv[2], **{k.replace('/', '.'): r.get_tensor(k) for k in r.get_variable_to_shape_map() \\
@@ -15,6 +16,10 @@ Convert a checkpoint to ``.npz`` once (needs tensorflow; not a dependency of thi
 
 Example:
     python recipes/hac_reference_policy.py hac_reacher_3.npz --task reacher --levels 3 --horizon 10
+
+Besides success, it prints the ant's distance per action (docs/envs.md "Point speed"): the
+torso's path over the successful test episodes, and level 0 walking straight in the open
+field (``diagnostics.walking_speed``).
 
 HAC's end goal is (x, y, z); ours is (x, y). The z input of HAC's top level is folded into
 its first-layer bias at ``--goal-z`` (HAC's test goals: z ~ U[0.45, 0.55]), exact for that z.
@@ -28,7 +33,7 @@ import torch
 
 import hacx_envs
 from hacx_torchrl import GoalEnv, HierarchicalCollector, Hierarchy, HierarchyConfig, level_key
-from hacx_torchrl.diagnostics import actor_saturation, greedy_reach, q_action_spread
+from hacx_torchrl.diagnostics import actor_saturation, greedy_reach, q_action_spread, walking_speed
 
 
 def _linears(module: torch.nn.Module) -> list[torch.nn.Linear]:
@@ -61,6 +66,8 @@ if __name__ == "__main__":
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("weights", help=".npz of a HAC checkpoint (see the module docstring)")
     p.add_argument("--task", default="reacher", choices=["reacher", "four_rooms"])
+    p.add_argument("--rooms", default="diagonal", choices=list(hacx_envs.layouts.FOUR_ROOMS_TASKS),
+                   help="four rooms: the paper's diagonal task or HAC's random rooms (what HAC's policy was trained on)")
     p.add_argument("--levels", type=int, default=3)
     p.add_argument("--horizon", type=int, default=10, help="HAC's time_scale (reacher: 10 for 3 levels, 23 for 2; "
                                                             "four rooms: 10 for 3, 27 for 2)")
@@ -75,16 +82,36 @@ if __name__ == "__main__":
     torch.manual_seed(args.seed)
     logging.getLogger("torchrl").setLevel(logging.WARNING)
     gear = args.gear if args.gear is not None else (16.0 if args.task == "reacher" else 15.0)
-    env = GoalEnv(hacx_envs.load("ant", args.task, task_kwargs={"random": args.seed, "gear": gear}))
+    task_kwargs = {"random": args.seed, "gear": gear, **({"rooms": args.rooms} if args.task == "four_rooms" else {})}
+    env = GoalEnv(hacx_envs.load("ant", args.task, task_kwargs=task_kwargs))
     agent = Hierarchy(HierarchyConfig(levels=args.levels, horizon=args.horizon), env.hierarchy_spec)
     with np.load(args.weights) as npz:
         load_hac_weights(agent, dict(npz), args.goal_z)
     collector = HierarchicalCollector(env, agent, frames_per_batch=1)
     collector.set_seed(args.seed)
+    paths = []  # torso path length and actions of each test episode (docs/envs.md "Point speed")
+
+    def on_step(c):
+        if c._steps == 1:
+            paths.append([0.0, 0])
+        paths[-1][0] += float(np.linalg.norm(c._trace[c._steps] - c._trace[c._steps - 1]))
+        paths[-1][1] += 1
+
+    collector.on_step = on_step
     ev = collector.evaluate(args.episodes)
+    collector.on_step = None
+    won = ev["success"].numpy().astype(bool)
     print(f"HAC's policy in hacx_envs ant {args.task} (gear {gear:g}): greedy success "
           f"{ev['success'].float().mean():.2f}, closest distance {ev['closest_distance'].mean():.2f} m "
           f"over {args.episodes} episodes")
+    if won.any():
+        length, steps = np.array(paths)[won].sum(axis=0)
+        print(f"successful episodes: torso path {length / steps:.3f} m per action")
+    field = GoalEnv(hacx_envs.load("ant", "open_field", task_kwargs={"random": args.seed, "gear": gear}))
+    walk = walking_speed(field, agent, 8)  # in the open field: no wall stops the walk
+    print(f"level 0 walking straight in the open field (subgoal 1.5 m ahead, 8 headings, actions 50-150): median "
+          f"{np.median([w['speed'] for w in walk]):.3f} m per action, range "
+          f"{min(w['speed'] for w in walk):.3f}-{max(w['speed'] for w in walk):.3f}")
     reach = greedy_reach(env, agent, [(1.5, 0), (-1.5, 0), (0, 1.5), (0, -1.5)], trials=5)
     print(f"level 0 towards a subgoal 1.5 m away in {args.horizon} actions: progress "
           f"{np.mean([r['progress'] for r in reach]):.2f} m, reached {np.mean([r['reached'] for r in reach]):.2f}")

@@ -9,7 +9,8 @@ from tensordict import TensorDict
 
 import hacx_envs
 from hacx_torchrl import GoalEnv, Hierarchy, HierarchyConfig, TransitionType, level_key, preset
-from hacx_torchrl.diagnostics import actor_saturation, greedy_reach, hindsight_goal_stats, q_action_spread
+from hacx_torchrl.diagnostics import (actor_saturation, greedy_reach, hindsight_goal_stats, q_action_spread,
+                                      walking_speed)
 from test_collector import make
 from toy import line_spec
 
@@ -101,3 +102,22 @@ def test_greedy_reach_on_the_point():
     assert greedy_reach(env, agent, [(1.0, 0.0)], trials=2)[0]["reached"] == 1.0
     with pytest.raises(ValueError, match="offset"):
         greedy_reach(env, agent, [(1.0, 0.0, 0.0)])
+
+
+@pytest.mark.parametrize("speed", [1.0, 0.2])
+def test_walking_speed_of_a_point_pushed_along_x(speed):
+    env = GoalEnv(hacx_envs.load("point", "open_field", task_kwargs={"random": 0, "speed": speed}))
+    agent = Hierarchy(preset("hac", levels=2, horizon=10), env.hierarchy_spec)
+    last = list(agent.levels[0].actor.module.net.modules())[-1]
+    with torch.no_grad():
+        last.weight.zero_()
+        last.bias.copy_(torch.tensor([20.0, 0.0]))  # full force along +x whatever the subgoal
+    east, north, west, south = walking_speed(env, agent, 4, actions=12, warmup=4)
+    assert [d["heading"] for d in (east, north, west, south)] == [0.0, 90.0, 180.0, 270.0]
+    # at top speed the point covers `speed` m per action along x (docs/envs.md), none along y
+    assert east["speed"] == pytest.approx(speed, rel=1e-3) and west["speed"] == pytest.approx(-speed, rel=1e-3)
+    assert north["speed"] == pytest.approx(0.0, abs=1e-9) and north["lateral"] > 11 * speed
+    with pytest.raises(ValueError, match="warmup"):
+        walking_speed(env, agent, actions=5, warmup=5)
+    with pytest.raises(ValueError, match="fewer than actions=5000"):
+        walking_speed(env, agent, actions=5000)

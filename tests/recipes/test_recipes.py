@@ -5,6 +5,7 @@ from __future__ import annotations
 import json
 import os
 import signal
+import struct
 import subprocess
 import sys
 import time
@@ -318,3 +319,56 @@ def test_speed_and_layout_bad_input_exit_code_2_and_nothing_written(tmp_path, sc
     out = run(script, *args, "--out", str(tmp_path / "run"))
     assert out.returncode == 2 and message in out.stderr and len(out.stderr.strip().splitlines()[-1]) > 0
     assert not (tmp_path / "run").exists()
+
+
+def _varint(n):
+    out = b""
+    while True:
+        out += bytes([(n & 0x7F) | (0x80 if n > 0x7F else 0)])
+        n >>= 7
+        if not n:
+            return out
+
+
+def _table_block(entries):
+    """A LevelDB block: each entry (shared prefix length, own key length, value length, key, value), one restart."""
+    body = b"".join(_varint(0) + _varint(len(k)) + _varint(len(v)) + k + v for k, v in entries)
+    return body + struct.pack("<I", 0) + struct.pack("<I", 1)
+
+
+def test_hac_checkpoint_reader_on_a_hand_built_tensor_bundle(tmp_path):
+    """A two-tensor bundle written by hand in TF's layout (LevelDB index + raw data) reads back exactly."""
+    import importlib.util
+
+    import numpy as np
+
+    spec_ = importlib.util.spec_from_file_location("ckpt", os.path.join(ROOT, "recipes", "hac_checkpoint_to_npz.py"))
+    mod = importlib.util.module_from_spec(spec_)
+    spec_.loader.exec_module(mod)
+    w = np.arange(6, dtype="<f4").reshape(2, 3) / 7
+    b = np.array([1.5, -2.0], dtype="<f4")
+    data = w.tobytes() + b.tobytes() + np.int64(99).tobytes()
+
+    def entry(dtype, shape, offset, size):  # BundleEntryProto: dtype 1, shape 2 (dim 2 {size 1}), offset 4, size 5
+        dims = b"".join(b"\x12" + _varint(len(d)) + d for d in (b"\x08" + _varint(n) for n in shape))
+        return b"\x08" + _varint(dtype) + b"\x12" + _varint(len(dims)) + dims + b"\x20" + _varint(offset) + b"\x28" + _varint(size)
+
+    entries = [(b"", b"\x08\x01"), (b"actor_0_fc_1/biases", entry(1, [2], 24, 8)),
+               (b"actor_0_fc_1/weights", entry(1, [2, 3], 0, 24)), (b"global_step", entry(9, [], 32, 8))]
+    blocks = _table_block(entries) + b"\x00\x00\x00\x00\x00"  # block, then compression type 0 and a CRC
+    data_size = len(blocks) - 5
+    meta_offset, meta = len(blocks), _table_block([])
+    blocks += meta + b"\x00" * 5
+    index_offset, index = len(blocks), _table_block([(b"global_step", _varint(0) + _varint(data_size))])
+    blocks += index + b"\x00" * 5
+    handles = _varint(meta_offset) + _varint(len(meta)) + _varint(index_offset) + _varint(len(index))
+    footer = handles + b"\x00" * (40 - len(handles)) + bytes.fromhex("57fb808b247547db")
+    (tmp_path / "m.index").write_bytes(blocks + footer)
+    (tmp_path / "m.data-00000-of-00001").write_bytes(data)
+    tensors = mod.read_checkpoint(str(tmp_path / "m"))
+    assert sorted(tensors) == ["actor_0_fc_1/biases", "actor_0_fc_1/weights"]  # the int64 step is skipped
+    assert np.array_equal(tensors["actor_0_fc_1/weights"], w) and np.array_equal(tensors["actor_0_fc_1/biases"], b)
+    (tmp_path / "bad.index").write_bytes(b"\x00" * 48)
+    (tmp_path / "bad.data-00000-of-00001").write_bytes(b"")
+    with pytest.raises(ValueError, match="not a LevelDB table"):
+        mod.read_checkpoint(str(tmp_path / "bad"))
