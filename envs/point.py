@@ -33,8 +33,7 @@ STATE_DIM = 4
 RADIUS = 0.35
 MASS = 1.0
 DAMPING = 10.0  # N s/m: time constant MASS / DAMPING = 0.1 s
-TOP_SPEED = 10.0 / 3.0  # m/s per axis at full force at speed 1.0: 1 m per 0.3 s action
-GEAR = TOP_SPEED * DAMPING
+TOP_SPEED = 10.0 / 3.0  # m/s per axis at full force at speed 1.0: 1 m per 0.3 s action (gear())
 SUBGOAL_V_MAX = 3.5  # velocity bounds of the optional (x, y, vx, vy) subgoal at speed 1.0
 # Distance the ball's centre keeps from walls in a custom layout's start and goal regions.
 CLEARANCE = RADIUS + 0.15
@@ -52,7 +51,7 @@ def check_speed(speed: float) -> float:
 
 
 def gear(speed: float = 1.0) -> float:
-    """Motor gear (N) for a top speed of ``speed`` m per action: damping x speed / 0.3 s."""
+    """Motor gear (N) for a top speed of ``speed`` m per action: damping x speed / 0.3 s (33.3 at 1.0)."""
     return DAMPING * speed / CONTROL_TIMESTEP
 
 
