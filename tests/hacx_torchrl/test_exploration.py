@@ -65,6 +65,13 @@ def test_pi_e_proposes_subgoals_on_the_rnd_new_side(tmp_path):
 
     The same seed twice, once with the left half of the cage known to RND and once with the
     right half: pi_e's mean proposed x must follow the new half (measured: +5.1 vs -1.5 m).
+
+    The effect itself (HACx's visited area beats HAC's) is not tested here: it does not hold
+    at a CI-sized budget. Measured on the small slow-point maze (``recipes/maze.py --layout
+    recipes/mazes/small_maze.txt --walker point --point-speed 0.2 --levels 3 --episodes 50``,
+    30 pre-training episodes, 794 actions per episode, ~1 minute per run unloaded), visited
+    1 m cells after 50 episodes, HAC / HACx: seed 0 53 / 18, seed 1 26 / 37. It needs a
+    benchmark-sized run (several seeds, hundreds of episodes; issue 15 item 2).
     """
     torch.set_num_threads(1)
     left_known, right_known = _pi_e_mean_x(-1.0, tmp_path), _pi_e_mean_x(+1.0, tmp_path)
