@@ -5,6 +5,7 @@ from __future__ import annotations
 import json
 import os
 import signal
+import struct
 import subprocess
 import sys
 import time
@@ -266,3 +267,108 @@ def test_resume_keeps_the_saved_exploration_settings(tmp_path):
     args = parser.parse_args(["--walker", "ant", "--out", str(tmp_path / "old"), "--resume"])
     _check(parser, args, "four_rooms")
     assert (args.noise, args.random_action_prob, args.pretrain) == (None, None, 30)
+
+
+def test_maze_recipe_trains_in_a_layout_file_and_records_it(tmp_path):
+    out = run("maze.py", *TINY, "--layout", "recipes/mazes/small_maze.txt", "--point-speed", "0.2", "--episodes", "1",
+              "--out", str(tmp_path / "run"))
+    assert out.returncode == 0, out.stderr[-2000:]
+    config = json.loads((tmp_path / "run" / "config.json").read_text())
+    with open(os.path.join(ROOT, "recipes", "mazes", "small_maze.txt")) as f:
+        assert config["task"] == "maze" and config["point_speed"] == 0.2 and config["layout_grid"] == f.read()
+    from hacx_torchrl.experiment import rebuild_run
+
+    env = rebuild_run(str(tmp_path / "run")).env  # the grid text travels in config.json, not the file's path
+    assert env.base_env.task.layout.name == "small_maze" and env.hierarchy_spec.max_actions == 794
+    # --resume with another speed or another grid is another run
+    faster = run("maze.py", *TINY, "--layout", "recipes/mazes/small_maze.txt", "--point-speed", "0.5", "--episodes", "1",
+                 "--out", str(tmp_path / "run"), "--resume")
+    assert faster.returncode == 2 and "point_speed" in faster.stderr
+    other = tmp_path / "other.txt"
+    other.write_text("cell: 2\n#####\n#S.G#\n#####\n")
+    moved = run("maze.py", *TINY, "--layout", str(other), "--point-speed", "0.2", "--out", str(tmp_path / "run"), "--resume")
+    assert moved.returncode == 2 and "layout_grid" in moved.stderr
+
+
+def test_point_speed_reaches_the_env_and_the_config(tmp_path):
+    from hacx_torchrl.experiment import _check, build_parser, build_run, run_config
+
+    parser = build_parser("spiral_maze")
+    args = parser.parse_args(["--walker", "point", "--point-speed", "0.2", "--levels", "2"])
+    _check(parser, args, "spiral_maze")
+    trainer = build_run("spiral_maze", args, 0, str(tmp_path / "run"))
+    assert trainer.env.hierarchy_spec.max_actions == 5000  # 1,000 / 0.2
+    assert run_config("spiral_maze", args, 0)["point_speed"] == 0.2
+
+
+@pytest.mark.parametrize(
+    "script, args, message",
+    [
+        ("reacher.py", ["--walker", "ant", "--point-speed", "0.2"], "--point-speed is for --walker point only"),
+        ("reacher.py", ["--walker", "point", "--point-speed", "0"], "--point-speed must be a number of metres > 0"),
+        ("maze.py", ["--walker", "point"], "the following arguments are required: --layout"),
+        ("maze.py", ["--walker", "point", "--layout", "no_such_file.txt"], "--layout: cannot read no_such_file.txt"),
+        ("maze.py", ["--walker", "point", "--layout", "BAD"], "no start; mark its cells with 'S'"),
+        ("maze.py", ["--walker", "ant", "--layout", "recipes/mazes/small_maze.txt"], "narrower than twice"),
+    ],
+)
+def test_speed_and_layout_bad_input_exit_code_2_and_nothing_written(tmp_path, script, args, message):
+    bad = tmp_path / "bad.txt"
+    bad.write_text("cell: 1\n#####\n#..G#\n#####\n")
+    args = [str(bad) if a == "BAD" else a for a in args]
+    out = run(script, *args, "--out", str(tmp_path / "run"))
+    assert out.returncode == 2 and message in out.stderr and len(out.stderr.strip().splitlines()[-1]) > 0
+    assert not (tmp_path / "run").exists()
+
+
+def _varint(n):
+    out = b""
+    while True:
+        out += bytes([(n & 0x7F) | (0x80 if n > 0x7F else 0)])
+        n >>= 7
+        if not n:
+            return out
+
+
+def _table_block(entries):
+    """A LevelDB block: each entry (shared prefix length, own key length, value length, key, value), one restart."""
+    body = b"".join(_varint(0) + _varint(len(k)) + _varint(len(v)) + k + v for k, v in entries)
+    return body + struct.pack("<I", 0) + struct.pack("<I", 1)
+
+
+def test_hac_checkpoint_reader_on_a_hand_built_tensor_bundle(tmp_path):
+    """A two-tensor bundle written by hand in TF's layout (LevelDB index + raw data) reads back exactly."""
+    import importlib.util
+
+    import numpy as np
+
+    spec_ = importlib.util.spec_from_file_location("ckpt", os.path.join(ROOT, "recipes", "hac_checkpoint_to_npz.py"))
+    mod = importlib.util.module_from_spec(spec_)
+    spec_.loader.exec_module(mod)
+    w = np.arange(6, dtype="<f4").reshape(2, 3) / 7
+    b = np.array([1.5, -2.0], dtype="<f4")
+    data = w.tobytes() + b.tobytes() + np.int64(99).tobytes()
+
+    def entry(dtype, shape, offset, size):  # BundleEntryProto: dtype 1, shape 2 (dim 2 {size 1}), offset 4, size 5
+        dims = b"".join(b"\x12" + _varint(len(d)) + d for d in (b"\x08" + _varint(n) for n in shape))
+        return b"\x08" + _varint(dtype) + b"\x12" + _varint(len(dims)) + dims + b"\x20" + _varint(offset) + b"\x28" + _varint(size)
+
+    entries = [(b"", b"\x08\x01"), (b"actor_0_fc_1/biases", entry(1, [2], 24, 8)),
+               (b"actor_0_fc_1/weights", entry(1, [2, 3], 0, 24)), (b"global_step", entry(9, [], 32, 8))]
+    blocks = _table_block(entries) + b"\x00\x00\x00\x00\x00"  # block, then compression type 0 and a CRC
+    data_size = len(blocks) - 5
+    meta_offset, meta = len(blocks), _table_block([])
+    blocks += meta + b"\x00" * 5
+    index_offset, index = len(blocks), _table_block([(b"global_step", _varint(0) + _varint(data_size))])
+    blocks += index + b"\x00" * 5
+    handles = _varint(meta_offset) + _varint(len(meta)) + _varint(index_offset) + _varint(len(index))
+    footer = handles + b"\x00" * (40 - len(handles)) + bytes.fromhex("57fb808b247547db")
+    (tmp_path / "m.index").write_bytes(blocks + footer)
+    (tmp_path / "m.data-00000-of-00001").write_bytes(data)
+    tensors = mod.read_checkpoint(str(tmp_path / "m"))
+    assert sorted(tensors) == ["actor_0_fc_1/biases", "actor_0_fc_1/weights"]  # the int64 step is skipped
+    assert np.array_equal(tensors["actor_0_fc_1/weights"], w) and np.array_equal(tensors["actor_0_fc_1/biases"], b)
+    (tmp_path / "bad.index").write_bytes(b"\x00" * 48)
+    (tmp_path / "bad.data-00000-of-00001").write_bytes(b"")
+    with pytest.raises(ValueError, match="not a LevelDB table"):
+        mod.read_checkpoint(str(tmp_path / "bad"))
