@@ -12,6 +12,7 @@
 #   bash recipes/run_results.sh ant3-2019-hac   # 3 levels, HAC's 2019 exploration settings (noise 0.1,
 #   bash recipes/run_results.sh ant3-2019-hacx  #   random 0.2, no pre-training): the ones that learn
 #   bash recipes/run_results.sh reacher3-2019-hac  # ant reacher, 3 levels, HAC 2019 settings, 500 episodes
+#   SEEDS="0 1" bash recipes/run_results.sh random3-hac  # HAC's random four rooms, 3 levels, HAC 2019 settings
 # Extra arguments go to recipes/sweep.py (e.g. --num-cpus 4, --dry-run); ADDRESS= joins a Ray cluster.
 set -u
 cd "$(dirname "$0")/.."
@@ -33,7 +34,8 @@ case "$case_" in
   ant2-hac|ant2-hacx) args=(--grids ant_four_rooms_2_levels --methods "${case_#ant2-}") ;;  # HAC's official 2 levels
   ant3-2019-hac|ant3-2019-hacx) args=(--grids ant_four_rooms_3_levels_hac2019 --methods "${case_#ant3-2019-}") ;;
   reacher3-2019-hac|reacher3-2019-hacx) args=(--grids ant_reacher_3_levels_hac2019 --methods "${case_#reacher3-2019-}") ;;
-  *) echo "usage: $0 {all|point|ant-hac|ant-hacx|ant2-hac|ant2-hacx|ant3-hac|ant3-hacx|ant3-2019-hac|ant3-2019-hacx|reacher3-2019-hac|reacher3-2019-hacx} [sweep flags]" >&2
+  random3-hac|random3-hacx) args=(--grids ant_four_rooms_random_3_levels --methods "${case_#random3-}") ;;  # HAC's random rooms
+  *) echo "usage: $0 {all|point|ant-hac|ant-hacx|ant2-hac|ant2-hacx|ant3-hac|ant3-hacx|ant3-2019-hac|ant3-2019-hacx|reacher3-2019-hac|reacher3-2019-hacx|random3-hac|random3-hacx} [sweep flags]" >&2
      exit 2 ;;
 esac
 [ "$case_" != point ] && [ -n "${SEEDS:-}" ] && args+=(--seeds $SEEDS)

@@ -13,7 +13,8 @@ Examples:
 import os
 import sys
 
-from hacx_torchrl.sweep import main
+os.environ.setdefault("MUJOCO_GL", "egl")  # headless, before mujoco is imported (the task list)
+from hacx_torchrl.sweep import main  # noqa: E402
 
 if __name__ == "__main__":
     sys.exit(main(recipes=os.path.dirname(os.path.abspath(__file__))))
