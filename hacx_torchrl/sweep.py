@@ -209,7 +209,8 @@ def run_trial(trial: Trial, recipes: str, report: Callable[[dict], None] | None 
     else:
         why = f"exit code {rc}" if rc > 0 else f"killed by {signal.Signals(-rc).name}"
         result.update(status="failed", error=f"{why}: {_last_line(trial.log_path, offset)}")
-    report({**latest(trial.run_dir), "status": result["status"], "host": host, "error": result["error"]})
+    result["progress"] = latest(trial.run_dir)  # read where the trial ran: the driver may not see its folder
+    report({**result["progress"], "status": result["status"], "host": host, "error": result["error"]})
     return result
 
 
@@ -257,7 +258,7 @@ class _Display:
         self._tqdm, self.live, self.skipped = tqdm, live, skipped
         self.bar = tqdm(total=total, desc="trials", unit="trial", disable=not live, dynamic_ncols=True)
         self.lines: list = []
-        self.seen: dict[str, tuple] = {}
+        self.seen: dict[str, float | None] = {}  # each running trial's latest evaluation episode
 
     def event(self, msg: str) -> None:
         if self.live:
@@ -335,7 +336,7 @@ def run(trials: Sequence[Trial], recipes: str, *, address: str | None = None, nu
                         results[t.name] = {"name": t.name, "status": "failed", "error": f"{type(e).__name__}: {lines[-1] if lines else ''}"}
                     r = results[t.name]
                     display.event(f"{r['status']} {t.name}" + (f": {r['error']}" if r["error"] else
-                                                               f"  {_describe(latest(t.run_dir))}"))
+                                                               f"  {_describe(r.get('progress', {}))}"))
                 snapshot = ray.get(board.snapshot.remote())
                 display.update(snapshot, results)
         except KeyboardInterrupt:
