@@ -6,7 +6,11 @@
    update: critic step, then actor step against the updated critic, via ``HACLoss``) on a
    hand-built batch of 1024, 3x64 networks. Also ``rb.sample(1024)`` from the kind of
    replay buffer the Trainer uses, since each update in training is sample + update, and
-   level 0's update written in plain torch, as a reference for torchrl's share.
+   level 0's update written in plain torch, as a reference for torchrl's share. The
+   Trainer's path since issue 12 is measured next to it: ``_Learner.update_tensors`` (the
+   same update on plain tensors) and one storage read for all 40 batches of an episode
+   (``sample_40``, per batch), plus the plain-torch update under ``torch.compile``
+   (``--compile``; a lever measured, not used by the Trainer).
 2. Episode split: a 3-level HAC agent (H = 10) trained by the project's ``Trainer`` on ant
    four_rooms, 40 updates per level at batch 1024 after every episode. The buffers are
    filled first: a few collected episodes, stored repeatedly until every level holds at
@@ -79,7 +83,7 @@ def _rate(fn, n: int, repeats: int) -> list[float]:
     return rates
 
 
-def update_rates(n: int, repeats: int) -> list[dict]:
+def update_rates(n: int, repeats: int, compile_: bool = False) -> list[dict]:
     spec = hacx_envs.load("ant", "four_rooms").task.hierarchy_spec
     agent = Hierarchy(preset("hacx", levels=4), spec)
     cfg = agent.config
@@ -95,40 +99,66 @@ def update_rates(n: int, repeats: int) -> list[dict]:
         rb = TensorDictReplayBuffer(storage=LazyTensorStorage(100_000), sampler=RandomSampler())
         for _ in range(100_000 // BATCH):
             rb.extend(batch)
+        tensors = {k: batch.get(k) for k in learner.keys}
         up = _rate(lambda: learner.update(batch), n, repeats)
+        fast = _rate(lambda: learner.update_tensors(tensors), n, repeats)
         sample = _rate(lambda: rb.sample(BATCH), n, repeats)
+        # the Trainer's sampling: the indices of 40 batches drawn at once, one storage read
+        sample40 = [40 * r for r in _rate(lambda: rb.storage.get(torch.randint(0, len(rb), (40 * BATCH,))),
+                                          max(1, n // 10), repeats)]
         both = _rate(lambda: learner.update(rb.sample(BATCH)), n, repeats)
         row = dict(head=name, obs=spec.state_dim, goal=goal_dim, action=lvl.action_dim, batch=BATCH)
-        for key, v in (("update", up), ("sample", sample), ("sample_update", both)):
+        for key, v in (("update", up), ("update_tensors", fast), ("sample", sample), ("sample_40", sample40),
+                       ("sample_update", both)):
             row.update({f"{key}_min": round(min(v), 1), f"{key}_median": round(statistics.median(v), 1),
                         f"{key}_max": round(max(v), 1)})
         rows.append(row)
     rows.append(plain_torch_reference(agent.levels[0], cfg.gamma, n, repeats))
+    if compile_:
+        rows.append(plain_torch_reference(agent.levels[0], cfg.gamma, n, repeats, compile_=True))
     return rows
 
 
-def plain_torch_reference(lvl, gamma: float, n: int, repeats: int) -> dict:
-    """Level 0's update written in plain torch (same nets, Adam, clipped TD(0)): torchrl's share."""
+def plain_torch_reference(lvl, gamma: float, n: int, repeats: int, compile_: bool = False) -> dict:
+    """Level 0's update written in plain torch (same nets, Adam, clipped TD(0)): torchrl's share.
+
+    With ``compile_``, the two losses' forward and backward go through ``torch.compile``
+    (inductor, CPU); the optimizer steps stay eager. Compilation happens in the warm-up.
+    """
     actor, critic = lvl.actor.module, lvl.critic.module
     actor_opt, critic_opt = torch.optim.Adam(actor.parameters(), 1e-3), torch.optim.Adam(critic.parameters(), 1e-3)
     b = hand_built_batch(lvl.obs_dim, lvl.goal_dim, lvl.action_dim)
     obs, goal, action = b["observation"], b["goal"], b["action"]
     next_obs, reward, stop = b["next", "observation"], b["next", "reward"], b["next", "no_bootstrap"]
 
-    def update():
+    def critic_loss():
         with torch.no_grad():
             target = (reward + gamma * (~stop) * critic(next_obs, goal, actor(next_obs, goal))).clamp(-lvl.q_bound, 0)
-        loss = torch.nn.functional.mse_loss(critic(obs, goal, action), target)
+        return torch.nn.functional.mse_loss(critic(obs, goal, action), target)
+
+    def actor_loss():
+        return -critic(obs, goal, actor(obs, goal)).mean()
+
+    if compile_:
+        critic_loss, actor_loss = torch.compile(critic_loss), torch.compile(actor_loss)
+
+    def update():
+        loss = critic_loss()
         critic_opt.zero_grad()
         loss.backward()
         critic_opt.step()
-        loss = -critic(obs, goal, actor(obs, goal)).mean()
+        loss = actor_loss()
         actor_opt.zero_grad()
         loss.backward()
         actor_opt.step()
 
+    if compile_:
+        t0 = time.perf_counter()
+        update()
+        print(f"torch.compile: first update (compilation) {time.perf_counter() - t0:.1f} s")
     v = _rate(update, n, repeats)
-    return dict(head="level 0, plain torch (reference)", obs=lvl.obs_dim, goal=lvl.goal_dim, action=lvl.action_dim,
+    name = "level 0, plain torch + torch.compile" if compile_ else "level 0, plain torch (reference)"
+    return dict(head=name, obs=lvl.obs_dim, goal=lvl.goal_dim, action=lvl.action_dim,
                 batch=BATCH, update_min=round(min(v), 1), update_median=round(statistics.median(v), 1),
                 update_max=round(max(v), 1))
 
@@ -167,19 +197,26 @@ def write_csv(path: Path, rows: list[dict]) -> None:
     print(f"wrote {path.relative_to(RESULTS.parent.parent)}")
 
 
-def run(quick: bool = False, n: int = 50, repeats: int = 3, episodes: int = 4) -> None:
+def run(quick: bool = False, n: int = 50, repeats: int = 3, episodes: int = 4, compile_: bool = False,
+        split: bool = True) -> None:
     if quick:
         n, repeats, episodes = 10, 2, 2
-    rows = update_rates(n, repeats)
+    rows = update_rates(n, repeats, compile_)
     print(f"\n### gradient updates/s per level: batch {BATCH}, 3x64, CPU 1 thread, min / median / max of {repeats}"
           f" x {n} updates (HACx 4 levels, ant four_rooms dims)")
-    print("| head | obs / goal / action | update/s | rb.sample(1024)/s | sample + update/s |")
-    print("|---|---|---|---|---|")
+    print("| head | obs / goal / action | update/s (HACLoss) | update_tensors/s | rb.sample(1024)/s |"
+          " batches/s, 40 in one read | sample + update/s |")
+    print("|---|---|---|---|---|---|---|")
     for r in rows:
         cells = [f"{r[f'{k}_min']:,.0f} / {r[f'{k}_median']:,.0f} / {r[f'{k}_max']:,.0f}" if f"{k}_min" in r else "-"
-                 for k in ("update", "sample", "sample_update")]
+                 for k in ("update", "update_tensors", "sample", "sample_40", "sample_update")]
         print(f"| {r['head']} | {r['obs']} / {r['goal']} / {r['action']} | " + " | ".join(cells) + " |")
+    ref = next(r for r in rows if r["head"] == "level 0, plain torch (reference)")
+    print(f"level 0: ms per update, update_tensors / plain-torch reference (medians): "
+          f"{ref['update_median'] / rows[0]['update_tensors_median']:.2f} (target <= 1.1)")
     write_csv(RESULTS / "update_throughput.csv", rows)
+    if not split:
+        return
 
     split = episode_split(episodes, 40)
     print(f"\n### one HAC training episode (3 levels, H = 10, ant four_rooms, 40 updates per level at batch {BATCH})")
@@ -199,8 +236,10 @@ def main() -> None:
     parser.add_argument("--repeats", type=int, default=3)
     parser.add_argument("--episodes", type=int, default=4, help="timed HAC training episodes")
     parser.add_argument("--quick", action="store_true")
+    parser.add_argument("--compile", action="store_true", help="also time the plain-torch update under torch.compile")
+    parser.add_argument("--no-split", action="store_true", help="skip the episode split")
     args = parser.parse_args()
-    run(args.quick, args.updates, args.repeats, args.episodes)
+    run(args.quick, args.updates, args.repeats, args.episodes, args.compile, not args.no_split)
 
 
 if __name__ == "__main__":

@@ -210,8 +210,8 @@ class HierarchicalCollector(Collector):
         mf = self.max_frames_per_traj
         self.max_actions = int(mf) if mf is not None and 0 < mf < float("inf") else spec.max_actions
         self.horizon = [lvl.horizon for lvl in levels]
-        self.low = [lvl.action_low.double().numpy() for lvl in levels]
-        self.high = [lvl.action_high.double().numpy() for lvl in levels]
+        self.low = [lvl.action_low.cpu().double().numpy() for lvl in levels]
+        self.high = [lvl.action_high.cpu().double().numpy() for lvl in levels]
         self.noise_std = [lvl.noise * (h - lo) / 2 for lvl, lo, h in zip(levels, self.low, self.high)]
         self.random_prob = [lvl.random_action_prob for lvl in levels]
         self.threshold = [spec.end_goal.threshold if i == k - 1 else spec.subgoal.threshold for i in range(k)]

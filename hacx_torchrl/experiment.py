@@ -100,6 +100,10 @@ def build_parser(task: str) -> argparse.ArgumentParser:
     p.add_argument("--resume", action="store_true", help="continue the run in --out from its last checkpoint")
     p.add_argument("--plot", action="store_true", help="write learning-curve and RND-map plots at the end")
     p.add_argument("--no-progress", action="store_true", help="no tqdm bar")
+    p.add_argument("--device", default="cpu",
+                   help="device of the learning step: networks, optimizers, replay sampling (default: cpu)")
+    p.add_argument("--learn-threads", type=int, default=TrainerConfig.learn_threads,
+                   help=f"threads for the levels' updates (default: {TrainerConfig.learn_threads})")
     return p
 
 
@@ -173,6 +177,14 @@ def _check(parser: argparse.ArgumentParser, args: argparse.Namespace, task: str)
             parser.error(f"--layout: cannot read {args.layout}: {e.strerror}")
         except ValueError as e:
             parser.error(f"--layout {args.layout}: {e}")
+    if args.learn_threads < 1:
+        parser.error(f"--learn-threads must be >= 1, got {args.learn_threads}")
+    try:
+        device = torch.device(args.device)
+    except (RuntimeError, TypeError):
+        parser.error(f"--device must be a torch device such as cpu, cuda or cuda:0, got {args.device!r}")
+    if device.type == "cuda" and not torch.cuda.is_available():
+        parser.error(f"--device {args.device}: no CUDA device is available here; use --device cpu")
 
 
 def run_config(task: str, args: argparse.Namespace, seed: int) -> dict:
@@ -221,7 +233,8 @@ def build_run(task: str, args: argparse.Namespace, seed: int, run_dir: str) -> T
         episodes=args.episodes, max_steps=args.steps, pretrain_episodes=DOMAIN_DEFAULTS[task]["pretrain"] if pretrain is None else pretrain,
         updates=args.updates, batch_size=args.batch_size, eval_every=args.eval_every,
         test_episodes=args.test_episodes, checkpoint_every=args.checkpoint_every, seed=seed,
-        progress=not args.no_progress,
+        progress=not args.no_progress, device=getattr(args, "device", "cpu"),
+        learn_threads=getattr(args, "learn_threads", TrainerConfig.learn_threads),
     )
     return Trainer(env, hierarchy, cfg, run_dir=run_dir, rnd=rnd, run_config=run_config(task, args, seed))
 

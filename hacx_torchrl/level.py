@@ -75,12 +75,12 @@ class _NumpyActor:
     def __init__(self, actor: GoalActor) -> None:
         with torch.no_grad():
             self.layers = [
-                (m.weight.detach().double().numpy().T.copy(), m.bias.detach().double().numpy().copy())
+                (m.weight.detach().cpu().double().numpy().T.copy(), m.bias.detach().cpu().double().numpy().copy())
                 for m in actor.net.modules()
                 if isinstance(m, nn.Linear)
             ]
-            self.half_range = actor.half_range.double().numpy().copy()
-            self.offset = actor.offset.double().numpy().copy()
+            self.half_range = actor.half_range.cpu().double().numpy().copy()
+            self.offset = actor.offset.cpu().double().numpy().copy()
         self.goal_dim = actor.goal_dim
 
     def __call__(self, observation: np.ndarray, goal: np.ndarray | None) -> np.ndarray:

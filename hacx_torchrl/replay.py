@@ -42,12 +42,14 @@ def make_replay_buffers(
     episodes_to_store: int = 500,
     max_size: int = 10_000_000,
     batch_size: int | None = None,
+    device: torch.device | str = "cpu",
 ) -> list[TensorDictReplayBuffer]:
     """A :class:`~torchrl.data.TensorDictReplayBuffer` with :class:`~torchrl.data.LazyTensorStorage` per level.
 
     Sampling is uniform with replacement (HAC). ``max_size`` caps every level
     (the lazy storage allocates its whole capacity at the first write). Leave
-    ``batch_size`` unset to pass HAC's ``min(len(buffer), 1024)`` to ``sample``.
+    ``batch_size`` unset to pass HAC's ``min(len(buffer), 1024)`` to ``sample``. ``device``:
+    where the storage lives and samples are drawn (the learner's device).
 
     Examples:
         >>> import hacx_envs
@@ -67,13 +69,15 @@ def make_replay_buffers(
         ]
     if len(sizes) != len(horizons) or any(s < 1 for s in sizes):
         raise ValueError(f"make_replay_buffers: sizes must be {len(horizons)} positive ints, got {sizes}")
-    return [make_replay_buffer(s, batch_size=batch_size) for s in sizes]
+    return [make_replay_buffer(s, batch_size=batch_size, device=device) for s in sizes]
 
 
-def make_replay_buffer(size: int, *, batch_size: int | None = None) -> TensorDictReplayBuffer:
-    """One level's buffer: lazy CPU storage of ``size`` rows, uniform sampling with replacement."""
+def make_replay_buffer(
+    size: int, *, batch_size: int | None = None, device: torch.device | str = "cpu"
+) -> TensorDictReplayBuffer:
+    """One level's buffer: lazy storage of ``size`` rows on ``device``, uniform sampling with replacement."""
     return TensorDictReplayBuffer(
-        storage=LazyTensorStorage(int(size), device=torch.device("cpu")),
+        storage=LazyTensorStorage(int(size), device=torch.device(device)),
         sampler=RandomSampler(),
         batch_size=batch_size,
     )

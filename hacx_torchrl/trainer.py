@@ -8,11 +8,13 @@ import os
 import random
 import shutil
 import time
+from concurrent.futures import ThreadPoolExecutor
 from typing import Any
 
 import numpy as np
 import torch
 from tensordict import TensorDictBase
+from torchrl.objectives.utils import distance_loss
 from tqdm.auto import tqdm
 
 from hacx_torchrl.collector import HierarchicalCollector, level_key, split_batch
@@ -45,6 +47,12 @@ class TrainerConfig:
         checkpoint_every: training episodes between checkpoints (0: only at the end).
         episodes_to_store, max_buffer_size: replay sizes (HAC's formula, capped).
         seed: seeds torch, numpy, the env and the collector.
+        device: where the learning step runs: the networks, their optimizers, the replay
+            storage and its sampling (``"cpu"``, ``"cuda"``, ``"cuda:1"``...). The collector
+            acts with numpy copies of the actors, taken again after every episode's updates;
+            the RND curriculum stays on the CPU.
+        learn_threads: threads for the learning step's independent parts (each level's updates;
+            the RND update then pi_e's); the result does not depend on it (1: all in order).
         map_resolution: cell size (goal-space units, metres for (x, y)) of the visitation
             map: the CSV's ``visited_cells`` counts the distinct cells reached so far, and
             with an RND curriculum ``maps/phase_<k>.npz`` keeps each phase's RND goal map
@@ -66,6 +74,8 @@ class TrainerConfig:
     episodes_to_store: int = 500
     max_buffer_size: int = 2_000_000
     seed: int = 0
+    device: str = "cpu"
+    learn_threads: int = 2
     map_resolution: float = 1.0
     progress: bool = True
 
@@ -73,11 +83,16 @@ class TrainerConfig:
         for name in ("episodes", "pretrain_episodes", "updates", "min_buffer", "checkpoint_every", "seed"):
             if getattr(self, name) < 0:
                 raise ValueError(f"TrainerConfig.{name} must be >= 0, got {getattr(self, name)}")
-        for name in ("batch_size", "eval_every", "test_episodes", "episodes_to_store", "max_buffer_size"):
+        for name in ("batch_size", "eval_every", "test_episodes", "episodes_to_store", "max_buffer_size",
+                     "learn_threads"):
             if getattr(self, name) < 1:
                 raise ValueError(f"TrainerConfig.{name} must be >= 1, got {getattr(self, name)}")
         if self.max_steps is not None and self.max_steps < 0:
             raise ValueError(f"TrainerConfig.max_steps must be >= 0 or None, got {self.max_steps}")
+        try:
+            torch.device(self.device)
+        except (RuntimeError, TypeError) as e:
+            raise ValueError(f"TrainerConfig.device must be a torch device such as 'cpu' or 'cuda', got {self.device!r}") from e
         if self.lr <= 0 or self.map_resolution <= 0:
             raise ValueError(f"TrainerConfig.lr and map_resolution must be > 0, got {self.lr}, {self.map_resolution}")
         return self
@@ -92,19 +107,40 @@ def exploration_batch(batch: TensorDictBase, rnd: RNDCurriculum) -> TensorDictBa
     their penalty -H.
     """
     penalty = (batch.get("transition_type") == int(TransitionType.SUBGOAL_TEST)).unsqueeze(-1)
-    r_new = rnd.reward(batch.get(("next", "achieved_goal")))
-    batch.set(("next", "reward"), torch.where(penalty, batch.get(("next", "reward")), r_new))
+    reward = batch.get(("next", "reward"))
+    r_new = rnd.reward(batch.get(("next", "achieved_goal"))).to(reward.device)  # the RND may sit on another device
+    batch.set(("next", "reward"), torch.where(penalty, reward, r_new))
     batch.set(("next", "no_bootstrap"), penalty | (r_new == 0))
     return batch
 
 
 class _Learner:
-    """Losses and optimizers of one actor/critic pair."""
+    """Losses and optimizers of one actor/critic pair.
+
+    Two ways through the same update (HAC's DDPG step: the critic on the clipped TD(0)
+    target, then the actor against the updated critic, Adam on each):
+
+    - :meth:`update` takes a sampled TensorDict through :class:`HACLoss`, the public TorchRL
+      loss (the reference);
+    - :meth:`update_tensors` runs the same arithmetic on plain tensors, reading the same
+      keys through the modules' ``in_keys``. ``HACLoss`` re-selects, detaches and swaps
+      functional parameters into the modules on every call (2-4 ms of a ~9 ms update on a
+      3x64 net at batch 1024); the Trainer's learning step uses this path. Gradients are
+      taken only where each step needs them (the actor step does not compute the critic's
+      weight gradients, which the reference path detaches anyway).
+    """
 
     def __init__(self, actor, critic, *, q_bound: float, gamma: float, lr: float, clip_target: bool) -> None:
         self.loss = HACLoss(actor, critic, q_bound=q_bound, gamma=gamma, clip_target=clip_target)
         self.actor_opt = torch.optim.Adam(actor.parameters(), lr=lr)
         self.critic_opt = torch.optim.Adam(critic.parameters(), lr=lr)
+        self._actor, self._critic = actor.module, critic.module
+        self._actor_params, self._critic_params = list(actor.parameters()), list(critic.parameters())
+        self.actor_keys, self.critic_keys = list(actor.in_keys), list(critic.in_keys)  # critic: [..., "action"]
+        self.keys = list(dict.fromkeys([*self.critic_keys, *(("next", k) for k in self.actor_keys),
+                                        ("next", "reward"), ("next", "no_bootstrap")]))
+        self._gamma = float(gamma)
+        self._low, self._high = (-float(q_bound), 0.0) if clip_target else (-float("inf"), float("inf"))
 
     def update(self, batch: TensorDictBase) -> dict[str, float]:
         # HAC: the critic first, then the actor against the updated critic.
@@ -121,6 +157,33 @@ class _Learner:
             "loss_actor": float(loss_actor.detach()),
             "q": float(meta["pred_value"].detach().mean()),
         }
+
+    METRICS = ("loss_value", "loss_actor", "q")
+
+    def update_tensors(self, b: dict) -> torch.Tensor:
+        """The update of :meth:`update` from a dict of tensors keyed like :attr:`keys`.
+
+        Returns ``[loss_value, loss_actor, q]`` as one detached tensor (no device sync).
+        """
+        inputs = [b[k] for k in self.actor_keys]
+        with torch.no_grad():
+            nxt = [b["next", k] for k in self.actor_keys]
+            next_q = self._critic(*nxt, self._actor(*nxt))
+            target = (b["next", "reward"] + self._gamma * (~b["next", "no_bootstrap"]) * next_q).clamp(
+                self._low, self._high
+            )
+        pred = self._critic(*[b[k] for k in self.critic_keys]).squeeze(-1)
+        loss_value = distance_loss(pred, target.squeeze(-1), loss_function=self.loss.loss_function).mean()
+        self._step(self.critic_opt, self._critic_params, loss_value)
+        loss_actor = -self._critic(*inputs, self._actor(*inputs)).mean()
+        self._step(self.actor_opt, self._actor_params, loss_actor)
+        return torch.stack([loss_value.detach(), loss_actor.detach(), pred.detach().mean()])
+
+    @staticmethod
+    def _step(opt: torch.optim.Optimizer, params: list, loss: torch.Tensor) -> None:
+        for p, g in zip(params, torch.autograd.grad(loss, params)):
+            p.grad = g
+        opt.step()
 
     def state_dict(self) -> dict:
         return {"actor_opt": self.actor_opt.state_dict(), "critic_opt": self.critic_opt.state_dict()}
@@ -182,8 +245,10 @@ class Trainer:
         self._seed_everything(config.seed)
         self.collector = HierarchicalCollector(env, hierarchy, frames_per_batch=1)
         self.collector.set_seed(config.seed)
+        self.device = torch.device(config.device)
+        hierarchy.to(self.device)  # after the collector: it keeps numpy copies of what it needs
         self.buffers = make_replay_buffers(
-            hierarchy, episodes_to_store=config.episodes_to_store, max_size=config.max_buffer_size
+            hierarchy, episodes_to_store=config.episodes_to_store, max_size=config.max_buffer_size, device=self.device
         )
         clip = not any(hc.curious)  # CHAC's code does not clip the target
         self.learners = [
@@ -196,10 +261,10 @@ class Trainer:
             self.explorer = _Learner(top.explore_actor, top.explore_critic, q_bound=top.q_bound, gamma=hc.gamma,
                                      lr=config.lr, clip_target=True)
             # pi_e's rows are a subset of the top level's: the same capacity
-            self.explore_buffer = make_replay_buffer(self.buffers[-1].storage.max_size)
+            self.explore_buffer = make_replay_buffer(self.buffers[-1].storage.max_size, device=self.device)
         self.curiosity = [
             CuriosityReward(hierarchy.task_spec.state_dim, lvl.action_dim, eta=hc.eta, lr=config.lr,
-                            err_list_size=rb.storage.max_size) if curious else None
+                            err_list_size=rb.storage.max_size).to(self.device) if curious else None
             for lvl, rb, curious in zip(hierarchy.levels, self.buffers, hc.curious)
         ]
         self.logger = CSVLogger(run_dir, config=run_config)
@@ -210,6 +275,8 @@ class Trainer:
         self.phase_visits = np.zeros(shape, dtype=np.int64)  # the current RND phase
         if self.rnd is not None:
             self._goal_map = self.rnd_goal_map()
+        self._rnd_pending = 0  # stored episodes not yet counted by the RND curriculum
+        self._pool: ThreadPoolExecutor | None = None  # learn()'s threads, made at first use
         self.episode = 0  # training episodes done
         self.total_steps = 0
         self.wall_time = 0.0
@@ -231,7 +298,7 @@ class Trainer:
             batch = self.collector.rollout()  # one whole training episode
             self.store(batch)
             t1 = time.perf_counter()
-            metrics = self.learn() if self.episode >= cfg.pretrain_episodes else {}
+            metrics = self.learn()
             t2 = time.perf_counter()
             ep = batch["episodes"]
             self.total_steps += int(ep["steps"].sum())
@@ -259,13 +326,13 @@ class Trainer:
         return self.logger.read()
 
     def store(self, batch: TensorDictBase) -> None:
-        """Extend the per-level buffers; feed the RND curriculum the visited states."""
+        """Extend the per-level buffers; feed the RND curriculum the visited states (its update is in :meth:`learn`)."""
         top = self.agent.num_levels - 1
         for part in split_batch(batch):
             for i, rb in enumerate(self.buffers):
                 td = part[level_key(i)]
                 if td.numel():
-                    rb.extend(td)
+                    rb.extend(td.to(self.device))
             visited = part["visited", "achieved_goal"]
             cells = self.map_cells(visited.numpy())
             np.add.at(self.visits, cells, 1)
@@ -274,12 +341,9 @@ class Trainer:
                 td = part[level_key(top)]
                 keep = td["transition_type"] != int(TransitionType.HINDSIGHT_GOAL)
                 if keep.any():
-                    self.explore_buffer.extend(td[keep])
+                    self.explore_buffer.extend(td[keep].to(self.device))
                 self.rnd.record(visited)
-                phase = self.rnd.phase
-                self.rnd.end_episode(part["episodes"].numel())
-                if self.rnd.phase != phase:
-                    self._save_phase_maps(phase)
+                self._rnd_pending += part["episodes"].numel()  # counted (and a phase ended) in learn()
 
     def map_cells(self, points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Indices of the visitation-map cells of goal-space points (x, y)."""
@@ -308,30 +372,82 @@ class Trainer:
         self.phase_visits[:] = 0
 
     def learn(self) -> dict[str, float]:
+        """The learning step after an episode (call it once per :meth:`store`).
+
+        1. The RND curriculum counts the stored episodes; when a phase ends, its predictor
+           update runs here (logged as ``rnd_*``, its cost as ``rnd_update_time``).
+        2. Past the pre-training episodes, each level whose buffer holds more than
+           ``min_buffer`` rows makes ``updates`` DDPG updates, and so does pi_e, with its
+           rewards recomputed under the RND phase that step 1 left.
+
+        All batches' indices are drawn first, in level order, from torch's global RNG: the
+        very indices ``updates`` calls of ``rb.sample(batch_size)`` per level would draw,
+        then gathered in one storage read per buffer. The levels' updates are independent
+        of each other (own networks, optimizers and batches), so with ``learn_threads > 1``
+        they run side by side in threads (torch releases the GIL inside its kernels); the
+        result does not depend on the thread count.
+        """
         cfg, metrics = self.config, {}
-        for i, (rb, learner, cur) in enumerate(zip(self.buffers, self.learners, self.curiosity)):
-            if len(rb) <= cfg.min_buffer:
-                continue
-            acc = []
-            for _ in range(cfg.updates):
-                batch = rb.sample(min(len(rb), cfg.batch_size))
-                if cur is not None:
-                    cur.mix(batch)  # the bonus uses the forward model before its update (CHAC)
-                acc.append(learner.update(batch))
-                if cur is not None:
-                    cur.update(batch)
-            for key in acc[0]:
-                metrics[f"{key}/level_{i}"] = float(np.mean([a[key] for a in acc]))
-        if self.explorer is not None and len(self.explore_buffer) > cfg.min_buffer:
-            acc = []
-            for _ in range(cfg.updates):
-                batch = exploration_batch(self.explore_buffer.sample(min(len(self.explore_buffer), cfg.batch_size)), self.rnd)
+        learning = self.episode >= cfg.pretrain_episodes
+        jobs = []
+        if learning:
+            for i, (rb, learner, cur) in enumerate(zip(self.buffers, self.learners, self.curiosity)):
+                if len(rb) > cfg.min_buffer:
+                    jobs.append((f"level_{i}", learner, cur, self._draw(rb)))
+        explore = learning and self.explorer is not None and len(self.explore_buffer) > cfg.min_buffer
+        idx_e = self._draw(self.explore_buffer) if explore else None
+
+        def curriculum_then_explorer() -> dict[str, float]:
+            out = self._end_rnd_episodes()
+            if explore:
+                rows = exploration_batch(_gather(*idx_e), self.rnd)
                 # share of sampled rows that reached a "new" state: pi_e's only positive signal
-                new = float((batch.get(("next", "reward")) == 0).float().mean())
-                acc.append({**self.explorer.update(batch), "new_frac": new})
-            for key in acc[0]:
-                metrics[f"{key}/explore"] = float(np.mean([a[key] for a in acc]))
+                new = float((rows.get(("next", "reward")) == 0).float().mean())
+                out.update({**self._run_updates("explore", self.explorer, None, rows), "new_frac/explore": new})
+            return out
+
+        tasks = [curriculum_then_explorer] if self.rnd is not None else []
+        tasks += [lambda job=job: self._run_updates(*job[:3], _gather(*job[3])) for job in jobs]
+        if cfg.learn_threads > 1 and len(tasks) > 1:
+            if self._pool is None:
+                self._pool = ThreadPoolExecutor(cfg.learn_threads, thread_name_prefix="learn")
+            results = [f.result() for f in [self._pool.submit(t) for t in tasks]]
+        else:
+            results = [t() for t in tasks]
+        for r in results:
+            metrics.update(r)
         return metrics
+
+    def _draw(self, rb) -> tuple:
+        """``(buffer, indices [updates, batch])``: what ``updates`` calls of ``rb.sample`` would draw."""
+        n = min(len(rb), self.config.batch_size)
+        return rb, torch.randint(0, len(rb), (self.config.updates, n), device=rb.storage.device)
+
+    def _run_updates(self, name: str, learner: _Learner, cur: CuriosityReward | None, rows) -> dict[str, float]:
+        """``updates`` updates of one learner on its gathered rows (``[updates * batch]``)."""
+        acc = []
+        for part in rows.split(rows.shape[0] // self.config.updates):
+            if cur is not None:
+                cur.mix(part)  # the bonus uses the forward model before its update (CHAC)
+            acc.append(learner.update_tensors({k: part.get(k) for k in learner.keys}))
+            if cur is not None:
+                cur.update(part)
+        means = torch.stack(acc).mean(0).tolist()  # one device sync per level and episode
+        return {f"{key}/{name}": v for key, v in zip(_Learner.METRICS, means)}
+
+    def _end_rnd_episodes(self) -> dict[str, float]:
+        """Count the stored episodes in the RND curriculum; its predictor update when a phase ends."""
+        if self.rnd is None or not self._rnd_pending:
+            return {}
+        phase = self.rnd.phase
+        self.rnd.end_episode(self._rnd_pending)
+        self._rnd_pending = 0
+        if self.rnd.phase == phase:
+            return {}
+        self._save_phase_maps(phase)
+        m = self.rnd.last_metrics
+        return {"rnd_update_time": m["time_s"], **{f"rnd_{k}": m[k] for k in
+                ("loss_before", "loss_after", "frac_new_before", "frac_new_after", "num_visited")}}
 
     def evaluate(self) -> dict[str, float]:
         ep = self.collector.evaluate(self.config.test_episodes)
@@ -438,6 +554,11 @@ class Trainer:
             task_random.set_state(_np_unstate(rng["task"]))
         self.logger.truncate(counters["log_rows"])
         return True
+
+
+def _gather(rb, idx: torch.Tensor) -> TensorDictBase:
+    # one storage read for all of an episode's batches of a buffer: [updates * batch] rows
+    return rb.storage.get(idx.reshape(-1))
 
 
 def _np_state(state: tuple) -> list:

@@ -103,3 +103,111 @@ def test_new_frac_is_one_before_the_first_rnd_update(tmp_path):
     log = trainer.train()
     new = log.loc[log["kind"] == "train", "new_frac/explore"].dropna()
     assert len(new) > 0 and (new == 1.0).all() and trainer.rnd.phase == 0
+
+
+# ----- the learning step's fast path (issue 12): same algorithm as HACLoss + rb.sample -----
+def _level_batch(n, obs_dim, goal_dim, action_dim, seed=0):
+    from tensordict import TensorDict
+
+    g = torch.Generator().manual_seed(seed)
+    td = {"observation": torch.randn(n, obs_dim, generator=g), "action": torch.rand(n, action_dim, generator=g) * 2 - 1,
+          "next": {"observation": torch.randn(n, obs_dim, generator=g),
+                   "reward": -(torch.rand(n, 1, generator=g) < 0.7).float() * 3,  # -3: some targets clip at -H
+                   "no_bootstrap": torch.rand(n, 1, generator=g) < 0.3}}
+    if goal_dim:
+        td["goal"] = torch.randn(n, goal_dim, generator=g)
+        td["next"]["goal"] = td["goal"].clone()
+    return TensorDict(td, [n])
+
+
+@pytest.mark.parametrize("explore_head, clip", [(False, True), (False, False), (True, True)])
+def test_one_fast_update_gives_the_hacloss_update(explore_head, clip):
+    # Same weights, batch and (non-trivial) Adam state: one update through each path.
+    import copy
+
+    from hacx_torchrl import Level
+    from hacx_torchrl.trainer import _Learner
+
+    torch.manual_seed(0)
+    lvl = Level(1, obs_dim=6, goal_dim=3, action_low=[-1, -2], action_high=[1, 2], horizon=3, explore=True)
+    actor, critic = (lvl.explore_actor, lvl.explore_critic) if explore_head else (lvl.actor, lvl.critic)
+    ref = _Learner(actor, critic, q_bound=3.0, gamma=0.98, lr=1e-2, clip_target=clip)
+    for s in range(3):  # some Adam state first, through the reference path
+        ref.update(_level_batch(64, 6, 0 if explore_head else 3, 2, seed=10 + s))
+    a2, c2 = copy.deepcopy(actor), copy.deepcopy(critic)
+    fast = _Learner(a2, c2, q_bound=3.0, gamma=0.98, lr=1e-2, clip_target=clip)
+    fast.load_state_dict(copy.deepcopy(ref.state_dict()))
+    batch = _level_batch(64, 6, 0 if explore_head else 3, 2, seed=1)
+    before = [p.detach().clone() for p in a2.parameters()]
+    m_ref = ref.update(batch.clone())
+    m_fast = fast.update_tensors({k: batch.get(k) for k in fast.keys}).tolist()
+    for p, q in zip([*actor.parameters(), *critic.parameters()], [*a2.parameters(), *c2.parameters()]):
+        torch.testing.assert_close(q, p, rtol=1e-6, atol=1e-7)
+    assert m_fast == pytest.approx([m_ref["loss_value"], m_ref["loss_actor"], m_ref["q"]], rel=1e-6)
+    assert any((p - b).abs().max() > 1e-4 for p, b in zip(a2.parameters(), before))  # the update did move
+
+
+@pytest.mark.parametrize("learn_threads", [1, 2])
+def test_learn_gives_the_reference_loop_of_rb_sample_and_hacloss(tmp_path, learn_threads):
+    # A whole learning step (every level, pi_e) against the pre-issue-12 loop: rb.sample per
+    # update, HACLoss, exploration_batch per batch; the same global RNG state before each.
+    from hacx_torchrl.trainer import exploration_batch
+
+    def trainer(name):
+        t = make_trainer(tmp_path / name, "hacx", phase_episodes=100)
+        t.config.learn_threads, t.config.updates, t.config.pretrain_episodes = learn_threads, 3, 0
+        return t
+
+    new, ref = trainer("new"), trainer("ref")
+    batches = [new.collector.rollout() for _ in range(2)]
+    for t in (new, ref):
+        for b in batches * 3:
+            t.store(b)
+    assert all(len(rb) > new.config.min_buffer for rb in [*new.buffers, new.explore_buffer])
+    ref.agent.load_state_dict(new.agent.state_dict())
+    torch.manual_seed(7)
+    metrics = new.learn()
+    torch.manual_seed(7)
+    for rb, learner in zip(ref.buffers, ref.learners):
+        for _ in range(3):
+            learner.update(rb.sample(min(len(rb), 32)))
+    for _ in range(3):
+        ref.explorer.update(exploration_batch(ref.explore_buffer.sample(32), ref.rnd))
+    for (name, p), q in zip(new.agent.named_parameters(), ref.agent.parameters()):
+        torch.testing.assert_close(p, q, rtol=1e-5, atol=1e-6, msg=name)
+    assert {"loss_value/level_0", "q/level_1", "loss_actor/explore", "new_frac/explore"} <= set(metrics)
+
+
+def test_rnd_update_runs_in_the_learning_step_and_is_logged(tmp_path):
+    t = make_trainer(tmp_path / "a", "hacx", phase_episodes=2)
+    batch = t.collector.rollout()
+    t.store(batch)
+    t.store(batch)
+    assert t.rnd.phase == 0 and t.rnd.episodes == 0  # store() only records the visited states
+    metrics = t.learn()
+    assert t.rnd.phase == 1 and t.rnd.episodes == 2
+    assert metrics["rnd_update_time"] > 0 and metrics["rnd_num_visited"] == t.rnd.num_visited
+    assert metrics["rnd_loss_after"] == t.rnd.last_metrics["loss_after"]
+    assert os.path.exists(tmp_path / "a" / "maps" / "phase_0.npz")
+
+    log = make_trainer(tmp_path / "b", "hacx", phase_episodes=2).train()
+    train = log[log["kind"] == "train"].reset_index(drop=True)
+    updated = train["rnd_update_time"].notna()
+    assert train.index[updated].tolist() == [1, 3, 5]  # every second episode, pre-training included
+    assert train["rnd_phase"].tolist() == [0, 1, 1, 2, 2, 3]
+
+
+def test_device_option_puts_the_learning_step_there_and_the_collector_resyncs(tmp_path):
+    # No GPU here: "cpu" runs the same code path a "cuda" device takes.
+    t = make_trainer(tmp_path, "hacx")
+    t.config.device = "cpu"
+    assert all(p.device.type == "cpu" for p in t.agent.parameters())
+    t.store(t.collector.rollout())
+    t.store(t.collector.rollout())
+    assert {rb.storage.device.type for rb in [*t.buffers, t.explore_buffer]} == {"cpu"}
+    t.learn()
+    t.collector.rollout()  # the collector's numpy actors are taken from the updated networks
+    w = t.agent.levels[0].actor.module.net[0].weight.detach().double().numpy().T
+    assert (t.collector._actors[0].layers[0][0] == w).all()
+    with pytest.raises(ValueError, match="device"):
+        TrainerConfig(device="bogus").validate()

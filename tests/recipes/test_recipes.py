@@ -62,6 +62,8 @@ def test_each_recipe_runs_a_tiny_budget(tmp_path, task):
         (["--noise", "-0.1"], "--noise needs 1 or 4"),
         (["--random-action-prob", "1.5"], "--random-action-prob must be in [0, 1]"),
         (["--pretrain", "-1"], "--pretrain must be >= 0"),
+        (["--device", "bogus"], "--device must be a torch device"),
+        (["--learn-threads", "0"], "--learn-threads must be >= 1"),
     ],
 )
 def test_bad_input_exit_code_2_and_nothing_written(tmp_path, args, message):
