@@ -14,8 +14,8 @@ Per method (3-level HAC, 4-level HACx), rounds alternate the versions' order; in
 - ``two runs``: two workers of the same version (seeds 0 and 1) side by side, started
   together; the per-run rate is the mean of the two workers' rates.
 
-``new (learn_threads=1)`` rows repeat the new code with the levels' updates in one thread
-(the second-core lever switched off). Workers of the same seed train identically
+``(learn_threads=1)`` rows repeat the one-run case with the new code's levels' updates in
+one thread (the second-core lever switched off). Workers of the same seed train identically
 (the new update path gives the old one's parameters), so every version does the same
 work; the script checks it by comparing the episodes' logged ``closest_distance``.
 
@@ -148,7 +148,9 @@ def run_together(workers: list[Worker], n: int) -> list[dict]:
 
 def bench_method(method: str, baseline: str, rounds: int, episodes: int, pause: list[int]) -> tuple[list, dict]:
     versions = {"baseline": (baseline, None), "new": (str(ROOT), None), "new1": (str(ROOT), 1)}
-    workers = {(v, s): Worker(code, method, s, lt) for v, (code, lt) in versions.items() for s in (0, 1)}
+    # new1 only in the one-run case: there the second core is free for the levels' threads
+    workers = {(v, s): Worker(code, method, s, lt) for v, (code, lt) in versions.items() for s in (0, 1)
+               if s == 0 or v != "new1"}
     try:
         for w in workers.values():
             w.read()  # ready
@@ -158,23 +160,27 @@ def bench_method(method: str, baseline: str, rounds: int, episodes: int, pause: 
         for r in range(rounds):
             order = list(versions) if r % 2 == 0 else list(reversed(versions))
             one = {v: run_together([workers[v, 0]], episodes)[0] for v in order}
-            two = {v: run_together([workers[v, 0], workers[v, 1]], episodes) for v in order}
+            two = {v: run_together([workers[v, 0], workers[v, 1]], episodes) for v in order if v != "new1"}
             for v in versions:
-                episodes_seen[v] += one[v]["closest"] + two[v][0]["closest"]
+                # new1 skips the two-run case: its history matches the others' only up to round 0's one run
+                if v != "new1" or r == 0:
+                    episodes_seen[v] += one[v]["closest"] + (two[v][0]["closest"] if v in two else [])
                 profile[v]["collect"] += one[v]["collect"]
                 profile[v]["learn"] += one[v]["learn"]
                 profile[v]["rnd"] += one[v].get("rnd_update", [])
             eph = {v: 3600 * episodes / one[v]["seconds"] for v in versions}
-            eph2 = {v: statistics.mean(3600 * episodes / x["seconds"] for x in two[v]) for v in versions}
+            eph2 = {v: statistics.mean(3600 * episodes / x["seconds"] for x in two[v]) for v in two}
             for case, rate in (("one run", eph), ("two runs, per run", eph2)):
                 for v, label in (("new", ""), ("new1", " (learn_threads=1)")):
-                    rows.append({"case": f"{method}, {case}{label}", "round": r,
-                                 "baseline_eph": round(rate["baseline"]), "new_eph": round(rate[v]),
-                                 "speedup": round(rate[v] / rate["baseline"], 3)})
-            print(f"{method} round {r}: " + ", ".join(f"{x['case']}: {x['speedup']:.2f}x" for x in rows[-4:]),
+                    if v in rate:
+                        rows.append({"case": f"{method}, {case}{label}", "round": r,
+                                     "baseline_eph": round(rate["baseline"]), "new_eph": round(rate[v]),
+                                     "speedup": round(rate[v] / rate["baseline"], 3)})
+            print(f"{method} round {r}: " + ", ".join(f"{x['case']}: {x['speedup']:.2f}x" for x in rows[-3:]),
                   flush=True)
         _signal(pause, signal.SIGCONT)
-        same = {v: episodes_seen[v] == episodes_seen["baseline"] for v in ("new", "new1")}
+        base = episodes_seen["baseline"]
+        same = {v: episodes_seen[v] == base[: len(episodes_seen[v])] for v in ("new", "new1")}
         print(f"{method}: episodes identical to the baseline's (closest_distance per episode): {same}")
         summary = {}
         for v, p in profile.items():
@@ -217,6 +223,7 @@ def main() -> None:
         r, s = bench_method(method, args.baseline, args.rounds, args.episodes, pause)
         rows += r
         profile[method] = s
+        write_csv(RESULTS / "train_throughput.csv", rows)  # after each method: a killed run keeps its results
     print(f"\n### training episodes per hour, min / median / max over {args.rounds} rounds of {args.episodes} episodes")
     print("| case | baseline 40fdd22 eph | new eph | speedup (same round) |")
     print("|---|---|---|---|")
