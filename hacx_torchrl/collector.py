@@ -251,18 +251,30 @@ class HierarchicalCollector(Collector):
         return out
 
     def state_dict(self) -> dict:
+        """The collector's own state: frame counters, its RNG, its episode id and its env's RNGs.
+
+        The policy's weights are the :class:`~hacx_torchrl.Hierarchy`'s own state (saved by
+        its owner), so unlike torchrl's default they are not repeated here.
+        """
         sd = super().state_dict()
+        sd.pop("policy_state_dict", None)
         sd["rng_state"] = self._rng.bit_generator.state
         sd["episode"] = self._episode
+        sd["goal_env"] = self.goal_env.state_dict()
         return sd
 
     def load_state_dict(self, state_dict: dict, **kwargs) -> None:
         state_dict = dict(state_dict)
         rng_state = state_dict.pop("rng_state", None)
+        goal_env = state_dict.pop("goal_env", None)
         self._episode = int(state_dict.pop("episode", self._episode))
+        if "policy_state_dict" not in state_dict:
+            kwargs["strict"] = False  # our own state_dict leaves the policy to its owner
         super().load_state_dict(state_dict, **kwargs)
         if rng_state is not None:
             self._rng.bit_generator.state = rng_state
+        if goal_env is not None:
+            self.goal_env.load_state_dict(goal_env)
 
     # ----- the episode loop -----
     def _collect(self, frames: int, test: bool, num_episodes: int | None = None) -> TensorDict:

@@ -8,16 +8,33 @@ from typing import Any
 
 import pandas as pd
 
-__all__ = ["CSVLogger"]
+__all__ = ["CSVLogger", "atomic_write"]
+
+
+def atomic_write(path: str, write, mode: str = "w") -> None:
+    """Write ``path`` through ``write(file)`` into a temporary file, flushed, then renamed over it.
+
+    A reader (or a run killed mid-write) sees the old file or the new one, never half of one.
+    """
+    tmp = f"{path}.tmp"
+    with open(tmp, mode) as f:
+        write(f)
+        f.flush()
+        os.fsync(f.fileno())
+    os.replace(tmp, path)
 
 
 class CSVLogger:
     """Appends rows to ``<run_dir>/log.csv``; saves the config as ``<run_dir>/config.json``.
 
     Rows may carry different columns (training rows, evaluation rows); the file's
-    header is the union, rewritten when a new column appears. ``truncate(rows)``
-    drops rows logged after a checkpoint (which records ``logger.rows``) so that a
-    resumed run has no duplicates and no gap.
+    header is the union, rewritten when a new column appears. Nothing is written
+    before the first :meth:`log` (opening a finished run to read it leaves it as it
+    is); the config is written with the first row. ``keep(rows)`` declares that only
+    the first ``rows`` rows are valid (a checkpoint records ``logger.rows``): later
+    rows are ignored by :meth:`read` and dropped at the next write, so a resumed run
+    has no duplicates and no gap; :meth:`truncate` drops them now. Rewrites of the
+    file are atomic.
 
     Examples:
         >>> import tempfile
@@ -30,34 +47,70 @@ class CSVLogger:
     """
 
     def __init__(self, run_dir: str, config: dict[str, Any] | None = None) -> None:
-        os.makedirs(run_dir, exist_ok=True)
         self.run_dir = run_dir
         self.path = os.path.join(run_dir, "log.csv")
-        exists = os.path.exists(self.path)
-        self._columns: list[str] = list(pd.read_csv(self.path, nrows=0).columns) if exists else []
-        self.rows = len(self.read()) if exists else 0
-        if config is not None:
-            with open(os.path.join(run_dir, "config.json"), "w") as f:
-                json.dump(config, f, indent=2, sort_keys=True, default=str)
+        self._config = config
+        old = self._read_file()
+        self._file_columns: list[str] = list(old.columns)
+        self._columns = list(self._file_columns)
+        self._file_rows = len(old)
+        self.rows = self._file_rows
+
+    def keep(self, rows: int) -> None:
+        """Treat only the first ``rows`` rows as the log (nothing is written now)."""
+        if rows > self._file_rows:
+            raise ValueError(f"CSVLogger.keep: {self.path} has {self._file_rows} rows, fewer than {rows}")
+        self.rows = rows
+        self._columns = list(self._file_columns) if rows else []
 
     def log(self, row: dict[str, Any]) -> None:
         row = {k: (v.item() if hasattr(v, "item") else v) for k, v in row.items()}
+        os.makedirs(self.run_dir, exist_ok=True)
+        if self._config is not None:
+            atomic_write(os.path.join(self.run_dir, "config.json"),
+                         lambda f: json.dump(self._config, f, indent=2, sort_keys=True, default=str))
+            self._config = None
         new = [k for k in row if k not in self._columns]
         if new:
             self._columns += new
-            if os.path.exists(self.path):
-                # widen the existing file once; rare (new metrics appear early in a run)
-                self.read().reindex(columns=self._columns).to_csv(self.path, index=False)
+        if new or self._file_rows != self.rows:
+            # widen the header (rare: new metrics appear early in a run) or drop stale rows
+            self._rewrite(self.read().reindex(columns=self._columns))
         frame = pd.DataFrame([row]).reindex(columns=self._columns)
         write_header = not os.path.exists(self.path)
         frame.to_csv(self.path, mode="a", header=write_header, index=False)
         self.rows += 1
+        self._file_rows = self.rows
+        self._file_columns = list(self._columns)
 
     def read(self) -> pd.DataFrame:
-        return pd.read_csv(self.path) if os.path.exists(self.path) else pd.DataFrame(columns=self._columns)
+        if self.rows == 0:
+            return pd.DataFrame(columns=self._columns)
+        return self._read_file().iloc[: self.rows]
+
+    def _read_file(self) -> pd.DataFrame:
+        try:
+            return pd.read_csv(self.path)
+        except (FileNotFoundError, pd.errors.EmptyDataError):  # none yet, or killed as it was created
+            return pd.DataFrame()
 
     def truncate(self, rows: int) -> None:
-        """Keep only the first ``rows`` rows (used when resuming from a checkpoint)."""
+        """Keep only the first ``rows`` rows, on disk now (used when resuming from a checkpoint)."""
+        self.keep(min(rows, self._file_rows))
+        if os.path.exists(self.path) and self._file_rows != self.rows:
+            self._rewrite(self.read().reindex(columns=self._columns))
+
+    def flush(self) -> None:
+        """Force the file to disk (before a checkpoint records ``rows``)."""
         if os.path.exists(self.path):
-            self.read().iloc[:rows].to_csv(self.path, index=False)
-            self.rows = min(self.rows, rows)
+            with open(self.path, "rb+") as f:
+                os.fsync(f.fileno())
+
+    def _rewrite(self, frame: pd.DataFrame) -> None:
+        self._file_columns = list(frame.columns)
+        if frame.empty and not self._columns:
+            if os.path.exists(self.path):
+                os.remove(self.path)
+        else:
+            atomic_write(self.path, lambda f: frame.to_csv(f, index=False))
+        self._file_rows = self.rows

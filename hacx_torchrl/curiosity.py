@@ -91,6 +91,13 @@ class CuriosityReward(nn.Module):
         batch.set(("next", "reward"), self.eta * r + (1.0 - self.eta) * self.bonus(batch))
         return batch
 
+    def get_extra_state(self) -> dict:
+        """The forward model's optimizer, so that ``state_dict()`` is the whole reward's state."""
+        return {"optimizer": self.optimizer.state_dict()}
+
+    def set_extra_state(self, state: dict) -> None:
+        self.optimizer.load_state_dict(state["optimizer"])
+
     def update(self, batch: TensorDictBase) -> float:
         """One Adam step of the forward model on the batch (MSE); returns the loss."""
         loss = self._error(batch).mean()

@@ -195,6 +195,31 @@ class GoalEnv(EnvBase):
             device=self.device,
         )
 
+    # ----- state: the RNGs that draw goals and initial states -----
+    def get_extra_state(self) -> dict:
+        """This env's RNG state for ``state_dict()``: its own goal RNG and the dm_control task's ``random``.
+
+        Episodes are collected whole, so the physics itself needs no saving: the next
+        reset draws from these RNGs.
+        """
+        state = {"goal_rng": self._rng.bit_generator.state, "gym_seed": self._gym_seed, "task_random": None}
+        task_random = getattr(getattr(self.base_env, "task", None), "random", None)
+        if task_random is not None:
+            name, keys, pos, has_gauss, cached = task_random.get_state()
+            # numpy's legacy state with its key array as a tensor: loadable with weights_only=True
+            state["task_random"] = [name, torch.from_numpy(keys.astype(np.int64)), int(pos), int(has_gauss), float(cached)]
+        return state
+
+    def set_extra_state(self, state: dict) -> None:
+        self._rng.bit_generator.state = state["goal_rng"]
+        self._gym_seed = state["gym_seed"]
+        task_random = getattr(getattr(self.base_env, "task", None), "random", None)
+        if (state["task_random"] is None) != (task_random is None):
+            raise ValueError("GoalEnv.load_state_dict: the saved state and this env disagree on having a task RNG")
+        if task_random is not None:
+            name, keys, pos, has_gauss, cached = state["task_random"]
+            task_random.set_state((name, keys.numpy().astype(np.uint32), pos, has_gauss, cached))
+
     def _set_seed(self, seed: int | None) -> None:
         self._rng = np.random.default_rng(seed)
         if self._is_dm:

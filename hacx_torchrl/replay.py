@@ -10,7 +10,7 @@ from torchrl.data.replay_buffers import RandomSampler
 
 from hacx_torchrl.hierarchy import Hierarchy
 
-__all__ = ["hac_buffer_size", "make_replay_buffer", "make_replay_buffers"]
+__all__ = ["buffer_state_dict", "hac_buffer_size", "load_buffer_state_dict", "make_replay_buffer", "make_replay_buffers"]
 
 
 def hac_buffer_size(
@@ -77,3 +77,28 @@ def make_replay_buffer(size: int, *, batch_size: int | None = None) -> TensorDic
         sampler=RandomSampler(),
         batch_size=batch_size,
     )
+
+
+def buffer_state_dict(rb: TensorDictReplayBuffer) -> dict:
+    """The buffer's own state: its filled rows (a TensorDict, not the whole lazy capacity) and its writer.
+
+    Unlike torchrl's ``dumps`` (which pickles the prefetch queue) this holds only
+    tensors and ints, so it can be stored as plain arrays and read back without
+    unpickling. The sampler (uniform, with replacement) has no state of its own: it
+    draws from torch's global RNG.
+    """
+    n = len(rb)
+    data = rb.storage[:n] if n else None
+    return {"data": data, "len": n, "writer": dict(rb._writer.state_dict())}
+
+
+def load_buffer_state_dict(rb: TensorDictReplayBuffer, state: dict) -> None:
+    """Restore what :func:`buffer_state_dict` returned (rows, length, writer cursor)."""
+    n, data = int(state["len"]), state["data"]
+    if n > rb.storage.max_size:
+        raise ValueError(f"load_buffer_state_dict: {n} saved rows exceed the buffer's capacity {rb.storage.max_size}")
+    if n:
+        if data is None or data.batch_size[0] != n:
+            raise ValueError(f"load_buffer_state_dict: expected {n} saved rows, got {None if data is None else data.batch_size}")
+        rb.storage.set(torch.arange(n), data)
+    rb._writer.load_state_dict(state["writer"])  # torchrl exposes the writer only as ``_writer``

@@ -2,11 +2,11 @@
 
 from __future__ import annotations
 
-import ast
 import dataclasses
+import glob
+import math
 import os
 import random
-import shutil
 import time
 from typing import Any
 
@@ -15,6 +15,7 @@ import torch
 from tensordict import TensorDictBase
 from tqdm.auto import tqdm
 
+from hacx_torchrl.checkpoint import latest_checkpoint, load_checkpoint, save_checkpoint
 from hacx_torchrl.collector import HierarchicalCollector, level_key, split_batch
 from hacx_torchrl.csv_logger import CSVLogger
 from hacx_torchrl.curiosity import CuriosityReward
@@ -28,7 +29,7 @@ from hacx_torchrl.transition import TransitionType
 __all__ = ["TrainerConfig", "Trainer", "exploration_batch"]
 
 
-@dataclasses.dataclass
+@dataclasses.dataclass(kw_only=True)
 class TrainerConfig:
     """HAC's schedule (ant code defaults) and this project's run settings.
 
@@ -69,18 +70,31 @@ class TrainerConfig:
     map_resolution: float = 1.0
     progress: bool = True
 
+    def __post_init__(self) -> None:
+        self.validate()
+
     def validate(self) -> TrainerConfig:
+        """Check every field (done on construction; call again after changing one)."""
+        def bad(name, allowed):
+            raise ValueError(f"TrainerConfig.{name} must be {allowed}, got {getattr(self, name)!r}")
+
         for name in ("episodes", "pretrain_episodes", "updates", "min_buffer", "checkpoint_every", "seed"):
-            if getattr(self, name) < 0:
-                raise ValueError(f"TrainerConfig.{name} must be >= 0, got {getattr(self, name)}")
+            if not _is_int(getattr(self, name)) or getattr(self, name) < 0:
+                bad(name, "an int >= 0")
         for name in ("batch_size", "eval_every", "test_episodes", "episodes_to_store", "max_buffer_size"):
-            if getattr(self, name) < 1:
-                raise ValueError(f"TrainerConfig.{name} must be >= 1, got {getattr(self, name)}")
-        if self.max_steps is not None and self.max_steps < 0:
-            raise ValueError(f"TrainerConfig.max_steps must be >= 0 or None, got {self.max_steps}")
-        if self.lr <= 0 or self.map_resolution <= 0:
-            raise ValueError(f"TrainerConfig.lr and map_resolution must be > 0, got {self.lr}, {self.map_resolution}")
+            if not _is_int(getattr(self, name)) or getattr(self, name) < 1:
+                bad(name, "an int >= 1")
+        if self.max_steps is not None and (not _is_int(self.max_steps) or self.max_steps < 0):
+            bad("max_steps", "an int >= 0 or None")
+        for name in ("lr", "map_resolution"):
+            v = getattr(self, name)
+            if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v) or v <= 0:
+                bad(name, "a finite number > 0")
         return self
+
+
+def _is_int(v) -> bool:
+    return isinstance(v, int) and not isinstance(v, bool)
 
 
 def exploration_batch(batch: TensorDictBase, rnd: RNDCurriculum) -> TensorDictBase:
@@ -203,6 +217,7 @@ class Trainer:
             for lvl, rb, curious in zip(hierarchy.levels, self.buffers, hc.curious)
         ]
         self.logger = CSVLogger(run_dir, config=run_config)
+        self.logger.keep(0)  # a fresh run: a stale log (no checkpoint) is replaced at the first row
         eg = env.hierarchy_spec.end_goal
         self._map_low = eg.low[:2]
         shape = tuple(np.maximum(1, np.ceil((eg.high[:2] - eg.low[:2]) / config.map_resolution)).astype(int))
@@ -223,8 +238,9 @@ class Trainer:
     # ----- the loop -----
     def train(self):
         cfg = self.config
+        self._drop_stale_maps()
         bar = tqdm(total=cfg.episodes, initial=self.episode, disable=not cfg.progress, desc="train")
-        if self.episode == 0 and self.logger.rows == 0:
+        if self.episode == 0:
             self.evaluate()
         while self.episode < cfg.episodes and (cfg.max_steps is None or self.total_steps < cfg.max_steps):
             t0 = time.perf_counter()
@@ -280,6 +296,13 @@ class Trainer:
                 self.rnd.end_episode(part["episodes"].numel())
                 if self.rnd.phase != phase:
                     self._save_phase_maps(phase)
+
+    def _drop_stale_maps(self) -> None:
+        # phase maps a killed run wrote after its checkpoint (or a stale run's): rewritten as the phases end
+        done = self.rnd.phase if self.rnd is not None else 0
+        for path in glob.glob(os.path.join(self.run_dir, "maps", "phase_*.npz")):
+            if int(os.path.basename(path)[len("phase_"):-len(".npz")]) >= done:
+                os.remove(path)
 
     def map_cells(self, points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Indices of the visitation-map cells of goal-space points (x, y)."""
@@ -343,114 +366,38 @@ class Trainer:
         self.logger.log(row)
         return row
 
-    # ----- checkpoints -----
-    def save_checkpoint(self) -> str:
-        """Write ``<run_dir>/checkpoint``: a temp folder, then atomic renames (safe against SIGKILL)."""
-        final = os.path.join(self.run_dir, "checkpoint")
-        tmp = final + ".tmp"
-        shutil.rmtree(tmp, ignore_errors=True)
-        os.makedirs(tmp)
-        for i, rb in enumerate(self.buffers):
-            rb.dumps(os.path.join(tmp, f"buffer_{i}"))
-        if self.explorer is not None:
-            self.explore_buffer.dumps(os.path.join(tmp, "buffer_explore"))
-        task_random = getattr(getattr(self.env.base_env, "task", None), "random", None)
-        state = {
-            "agent": self.agent.state_dict(),
-            "learners": [lr.state_dict() for lr in self.learners],
-            "explorer": self.explorer.state_dict() if self.explorer is not None else None,
-            "rnd": self.rnd.state_dict() if self.rnd is not None else None,
-            "rnd_opt": self.rnd.optimizer.state_dict() if self.rnd is not None else None,
-            "curiosity": [
-                None if c is None else {"model": c.state_dict(), "opt": c.optimizer.state_dict()} for c in self.curiosity
-            ],
-            "maps": {"visits": torch.from_numpy(self.visits), "phase_visits": torch.from_numpy(self.phase_visits),
-                     "goal_map": torch.from_numpy(self._goal_map) if self.rnd is not None else None},
+    # ----- state and checkpoints -----
+    def state_dict(self) -> dict:
+        """The trainer's own state: its counters and visitation maps (the components save theirs)."""
+        return {
             "counters": {
                 "episode": self.episode, "total_steps": self.total_steps, "wall_time": self.wall_time,
-                "log_rows": self.logger.rows,
-                "buffer_sizes": [len(rb) for rb in self.buffers],
+                "log_rows": self.logger.rows, "buffer_sizes": [len(rb) for rb in self.buffers],
             },
-            "rng": {
-                "torch": torch.get_rng_state(),
-                "numpy": _np_state(np.random.get_state()),
-                "python": repr(random.getstate()),
-                "collector": repr(self.collector._rng.bit_generator.state),
-                "collector_episode": self.collector._episode,
-                "env_goal_rng": repr(self.env._rng.bit_generator.state),
-                "task": _np_state(task_random.get_state()) if task_random is not None else None,
-            },
+            "maps": {"visits": torch.from_numpy(self.visits.copy()), "phase_visits": torch.from_numpy(self.phase_visits.copy()),
+                     "goal_map": torch.from_numpy(self._goal_map.copy()) if self.rnd is not None else None},
         }
-        torch.save(state, os.path.join(tmp, "state.pt"))
-        # Two atomic renames: at every instant `checkpoint` or `checkpoint.old` is complete.
-        old = final + ".old"
-        shutil.rmtree(old, ignore_errors=True)
-        if os.path.isdir(final):
-            os.replace(final, old)
-        os.replace(tmp, final)
-        shutil.rmtree(old, ignore_errors=True)
-        return final
+
+    def load_state_dict(self, state: dict) -> None:
+        maps, counters = state["maps"], state["counters"]
+        for name in ("visits", "phase_visits"):
+            if tuple(maps[name].shape) != getattr(self, name).shape:
+                raise ValueError(f"Trainer.load_state_dict: {name} map {tuple(maps[name].shape)}, expected {self.visits.shape}")
+            getattr(self, name)[:] = maps[name].numpy()
+        if self.rnd is not None:
+            self._goal_map = maps["goal_map"].numpy().copy()
+        self.episode, self.total_steps, self.wall_time = counters["episode"], counters["total_steps"], counters["wall_time"]
+        self.logger.keep(counters["log_rows"])
+
+    def save_checkpoint(self) -> str:
+        """Write ``<run_dir>/checkpoint`` (see :mod:`hacx_torchrl.checkpoint`)."""
+        return save_checkpoint(self)
 
     @staticmethod
     def latest_checkpoint(run_dir: str) -> str | None:
         """The folder of the newest complete checkpoint in ``run_dir``, if any."""
-        for name in ("checkpoint", "checkpoint.old"):
-            path = os.path.join(run_dir, name)
-            if os.path.exists(os.path.join(path, "state.pt")):
-                return path
-        return None
+        return latest_checkpoint(run_dir)
 
     def load_checkpoint(self) -> bool:
-        """Restore from ``<run_dir>/checkpoint`` if present; drop CSV rows logged after it."""
-        path = self.latest_checkpoint(self.run_dir)
-        if path is None:
-            return False
-        state = torch.load(os.path.join(path, "state.pt"), weights_only=True)
-        self.agent.load_state_dict(state["agent"])
-        for lr, sd in zip(self.learners, state["learners"]):
-            lr.load_state_dict(sd)
-        for i, rb in enumerate(self.buffers):
-            rb.loads(os.path.join(path, f"buffer_{i}"))
-        if self.explorer is not None:
-            self.explorer.load_state_dict(state["explorer"])
-            self.explore_buffer.loads(os.path.join(path, "buffer_explore"))
-            self.rnd.load_state_dict(state["rnd"])
-            self.rnd.optimizer.load_state_dict(state["rnd_opt"])
-        for c, sd in zip(self.curiosity, state["curiosity"]):
-            if c is not None:
-                c.load_state_dict(sd["model"])
-                c.optimizer.load_state_dict(sd["opt"])
-        self.visits[:] = state["maps"]["visits"].numpy()
-        self.phase_visits[:] = state["maps"]["phase_visits"].numpy()
-        if self.rnd is not None:
-            self._goal_map = state["maps"]["goal_map"].numpy()
-        counters = state["counters"]
-        self.episode, self.total_steps, self.wall_time = counters["episode"], counters["total_steps"], counters["wall_time"]
-        rng = state["rng"]
-        torch.set_rng_state(rng["torch"])
-        np.random.set_state(_np_unstate(rng["numpy"]))
-        random.setstate(_literal(rng["python"]))
-        self.collector._rng.bit_generator.state = _literal(rng["collector"])
-        self.collector._episode = rng["collector_episode"]
-        self.env._rng.bit_generator.state = _literal(rng["env_goal_rng"])
-        task_random = getattr(getattr(self.env.base_env, "task", None), "random", None)
-        if rng["task"] is not None and task_random is not None:
-            task_random.set_state(_np_unstate(rng["task"]))
-        self.logger.truncate(counters["log_rows"])
-        return True
-
-
-def _np_state(state: tuple) -> list:
-    # numpy's legacy RandomState state, with its key array as a tensor (weights_only-safe)
-    name, keys, pos, has_gauss, cached = state
-    return [name, torch.from_numpy(np.asarray(keys, dtype=np.int64)), int(pos), int(has_gauss), float(cached)]
-
-
-def _np_unstate(state: list) -> tuple:
-    name, keys, pos, has_gauss, cached = state
-    return (name, keys.numpy().astype(np.uint32), pos, has_gauss, cached)
-
-
-def _literal(text: str):
-    # python/numpy Generator states are saved as their repr (plain literals: weights_only-safe)
-    return ast.literal_eval(text)
+        """Restore from the run folder's newest valid checkpoint if any (reads only; see :mod:`hacx_torchrl.checkpoint`)."""
+        return load_checkpoint(self)

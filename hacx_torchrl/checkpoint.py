@@ -1,0 +1,266 @@
+"""A run's checkpoint: the components' state_dicts, written atomically, verified on load, no pickle.
+
+Layout of ``<run_dir>/checkpoint/`` (the previous one is kept as ``checkpoint.prev/``):
+
+- ``state.pt``: every component's ``state_dict`` (the hierarchy, the learners'
+  optimizers, the RND curriculum, CHAC's curiosity, the collector with its env's RNGs,
+  the trainer's counters and maps) and the process-wide RNGs: tensors, numbers, strings,
+  read back with ``torch.load(weights_only=True)``;
+- ``buffer_<name>/<key>.npy``: each replay buffer's filled rows, one array per key, read
+  back with ``numpy.load(allow_pickle=False)``;
+- ``manifest.json``, written last: the format, each buffer's length and writer cursor, and
+  every file's size and SHA-256, checked before anything is loaded.
+
+A checkpoint is written into ``checkpoint.tmp/`` (files and folder flushed to disk), then
+renamed into place, so that a run killed at any instant leaves ``checkpoint/`` or
+``checkpoint.prev/`` complete. A latest checkpoint that fails its manifest is skipped for
+the previous one with a warning that names the file and the fault; when none verifies,
+:class:`CheckpointError` says why in one line. Checkpoints of earlier versions (pickled
+replay buffers) are refused, never unpickled.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import os
+import random
+import shutil
+import warnings
+from typing import TYPE_CHECKING
+
+import numpy as np
+import torch
+from tensordict import TensorDict
+
+from hacx_torchrl.replay import buffer_state_dict, load_buffer_state_dict
+
+if TYPE_CHECKING:
+    from hacx_torchrl.trainer import Trainer
+
+__all__ = ["CheckpointError", "FORMAT", "latest_checkpoint", "load_checkpoint", "save_checkpoint", "verify"]
+
+FORMAT = 2  # 1: torchrl's dumps (pickled prefetch queue), no manifest
+LATEST, PREVIOUS = "checkpoint", "checkpoint.prev"
+_TMP, _TRASH, _OLD = "checkpoint.tmp", "checkpoint.trash", "checkpoint.old"
+MANIFEST, STATE = "manifest.json", "state.pt"
+
+
+class CheckpointError(RuntimeError):
+    """A run folder's checkpoint cannot be used; the message is one line naming the file and the fault."""
+
+
+# ----- writing -----
+def save_checkpoint(trainer: Trainer) -> str:
+    """Write ``<run_dir>/checkpoint`` for ``trainer``; the one it replaces becomes ``checkpoint.prev``."""
+    run_dir = trainer.run_dir
+    tmp = os.path.join(run_dir, _TMP)
+    shutil.rmtree(tmp, ignore_errors=True)  # left by a run killed while writing
+    os.makedirs(tmp)
+    trainer.logger.flush()  # the rows the checkpoint counts are on disk before it exists
+    torch.save(_state(trainer), os.path.join(tmp, STATE))
+    buffers = {}
+    for name, rb in _buffers(trainer).items():
+        buffers[name] = _save_buffer(rb, os.path.join(tmp, f"buffer_{name}"))
+    files = {}
+    for root, _, names in os.walk(tmp):
+        for n in sorted(names):
+            path = os.path.join(root, n)
+            _fsync(path)
+            files[os.path.relpath(path, tmp)] = {"bytes": os.path.getsize(path), "sha256": _sha256(path)}
+    manifest = {"format": FORMAT, "episode": trainer.episode, "buffers": buffers, "files": files}
+    with open(os.path.join(tmp, MANIFEST), "w") as f:
+        json.dump(manifest, f, indent=1, sort_keys=True)
+        f.flush()
+        os.fsync(f.fileno())
+    _fsync_dir(tmp)
+    # Renames only: at every instant `checkpoint` or `checkpoint.prev` is complete.
+    latest, previous, trash = (os.path.join(run_dir, n) for n in (LATEST, PREVIOUS, _TRASH))
+    shutil.rmtree(trash, ignore_errors=True)
+    if os.path.isdir(previous):
+        os.replace(previous, trash)
+    if os.path.isdir(latest):
+        os.replace(latest, previous)
+    os.replace(tmp, latest)
+    _fsync_dir(run_dir)
+    shutil.rmtree(trash, ignore_errors=True)
+    return latest
+
+
+def _state(trainer: Trainer) -> dict:
+    return {
+        "format": FORMAT,
+        **trainer.state_dict(),
+        "agent": trainer.agent.state_dict(),
+        "learners": [lr.state_dict() for lr in trainer.learners],
+        "explorer": trainer.explorer.state_dict() if trainer.explorer is not None else None,
+        "rnd": trainer.rnd.state_dict() if trainer.rnd is not None else None,
+        "curiosity": [None if c is None else c.state_dict() for c in trainer.curiosity],
+        "collector": trainer.collector.state_dict(),
+        "rng": _global_rng_state(),
+    }
+
+
+def _buffers(trainer: Trainer) -> dict:
+    out = {str(i): rb for i, rb in enumerate(trainer.buffers)}
+    if trainer.explorer is not None:
+        out["explore"] = trainer.explore_buffer
+    return out
+
+
+def _save_buffer(rb, folder: str) -> dict:
+    os.makedirs(folder)
+    state = buffer_state_dict(rb)
+    keys = {}
+    if state["data"] is not None:
+        for key, value in state["data"].flatten_keys(".").items():
+            arr = value.numpy()
+            np.save(os.path.join(folder, f"{key}.npy"), arr, allow_pickle=False)
+            keys[key] = {"dtype": str(arr.dtype), "shape": list(arr.shape)}
+    return {"len": state["len"], "writer": state["writer"], "keys": keys}
+
+
+def _global_rng_state() -> dict:
+    name, keys, pos, has_gauss, cached = np.random.get_state()
+    return {
+        "torch": torch.get_rng_state(),
+        # numpy's legacy state with its key array as a tensor (weights_only-safe)
+        "numpy": [name, torch.from_numpy(keys.astype(np.int64)), int(pos), int(has_gauss), float(cached)],
+        "python": random.getstate(),
+    }
+
+
+# ----- reading -----
+def verify(path: str) -> dict:
+    """The manifest of checkpoint folder ``path`` once every file matches it; :class:`CheckpointError` otherwise."""
+    mpath = os.path.join(path, MANIFEST)
+    if not os.path.exists(mpath):
+        if os.path.exists(os.path.join(path, STATE)):
+            raise CheckpointError(
+                f"{path} was written by an earlier hacx_torchrl (pickled replay buffers, no manifest) and is "
+                "not loaded, for safety; start the run again in a new folder")
+        raise CheckpointError(f"{mpath} is missing (an interrupted checkpoint write?)")
+    try:
+        with open(mpath) as f:
+            manifest = json.load(f)
+        files = manifest["files"]
+        if manifest.get("format") != FORMAT:
+            raise CheckpointError(f"{mpath}: format {manifest.get('format')!r}, this version reads {FORMAT}")
+    except (ValueError, KeyError, TypeError) as e:
+        raise CheckpointError(f"{mpath} is unreadable ({type(e).__name__}: {e})") from None
+    for rel, want in files.items():
+        file = os.path.join(path, rel)
+        if not os.path.isfile(file):
+            raise CheckpointError(f"{file} is missing")
+        size = os.path.getsize(file)
+        if size != want["bytes"]:
+            raise CheckpointError(f"{file} has {size} bytes, the manifest says {want['bytes']} (truncated?)")
+        if _sha256(file) != want["sha256"]:
+            raise CheckpointError(f"{file} does not match its SHA-256 in the manifest (corrupted)")
+    if STATE not in files:
+        raise CheckpointError(f"{mpath} lists no {STATE}")
+    return manifest
+
+
+def latest_checkpoint(run_dir: str) -> str | None:
+    """The newest checkpoint folder of ``run_dir`` that verifies, warning about any it skips; ``None`` if none exists.
+
+    Raises :class:`CheckpointError` when checkpoints exist but none verifies, or one is of an earlier version.
+    """
+    found = _find(run_dir)
+    return None if found is None else found[0]
+
+
+def _find(run_dir: str) -> tuple[str, dict] | None:
+    faults = []
+    for name in (LATEST, PREVIOUS, _OLD):
+        path = os.path.join(run_dir, name)
+        if not os.path.isdir(path):
+            continue
+        try:
+            manifest = verify(path)
+        except CheckpointError as e:
+            if name == _OLD or "earlier hacx_torchrl" in str(e):
+                raise
+            faults.append(str(e))
+            continue
+        if faults:
+            warnings.warn(f"checkpoint: {'; '.join(faults)}; resuming from {path} instead", stacklevel=3)
+        return path, manifest
+    if faults:
+        raise CheckpointError(f"no usable checkpoint in {run_dir}: {'; '.join(faults)}")
+    return None
+
+
+def load_checkpoint(trainer: Trainer) -> bool:
+    """Restore ``trainer`` from its run folder's newest valid checkpoint; ``False`` if it has none.
+
+    Reads only: the log's later rows are dropped when the trainer next writes.
+    """
+    found = _find(trainer.run_dir)
+    if found is None:
+        return False
+    path, manifest = found
+    state = torch.load(os.path.join(path, STATE), weights_only=True)
+    buffers = _buffers(trainer)
+    if set(manifest["buffers"]) != set(buffers):
+        raise CheckpointError(f"{path}: buffers {sorted(manifest['buffers'])}, this run has {sorted(buffers)}")
+    try:
+        trainer.agent.load_state_dict(state["agent"])
+        for lr, sd in zip(trainer.learners, state["learners"], strict=True):
+            lr.load_state_dict(sd)
+        if trainer.explorer is not None:
+            trainer.explorer.load_state_dict(state["explorer"])
+            trainer.rnd.load_state_dict(state["rnd"])
+        for c, sd in zip(trainer.curiosity, state["curiosity"], strict=True):
+            if c is not None:
+                c.load_state_dict(sd)
+        trainer.collector.load_state_dict(state["collector"])
+        for name, rb in buffers.items():
+            load_buffer_state_dict(rb, _load_buffer(os.path.join(path, f"buffer_{name}"), manifest["buffers"][name]))
+        trainer.load_state_dict(state)
+    except (KeyError, ValueError, RuntimeError) as e:
+        raise CheckpointError(f"{path} does not fit this run ({type(e).__name__}: {str(e).splitlines()[0]})") from None
+    _set_global_rng_state(state["rng"])
+    return True
+
+
+def _load_buffer(folder: str, meta: dict) -> dict:
+    n, leaves = int(meta["len"]), {}
+    for key, spec in meta["keys"].items():
+        arr = np.load(os.path.join(folder, f"{key}.npy"), allow_pickle=False)
+        if str(arr.dtype) != spec["dtype"] or list(arr.shape) != spec["shape"] or arr.shape[0] != n:
+            raise CheckpointError(f"{folder}/{key}.npy: {arr.dtype} {list(arr.shape)}, the manifest says "
+                                  f"{spec['dtype']} {spec['shape']} with {n} rows")
+        leaves[key] = torch.from_numpy(arr)
+    data = TensorDict(leaves, batch_size=[n]).unflatten_keys(".") if n else None
+    return {"data": data, "len": n, "writer": meta["writer"]}
+
+
+def _set_global_rng_state(rng: dict) -> None:
+    torch.set_rng_state(rng["torch"])
+    name, keys, pos, has_gauss, cached = rng["numpy"]
+    np.random.set_state((name, keys.numpy().astype(np.uint32), pos, has_gauss, cached))
+    random.setstate(rng["python"])
+
+
+# ----- files -----
+def _sha256(path: str) -> str:
+    h = hashlib.sha256()
+    with open(path, "rb") as f:
+        for chunk in iter(lambda: f.read(1 << 22), b""):
+            h.update(chunk)
+    return h.hexdigest()
+
+
+def _fsync(path: str) -> None:
+    with open(path, "rb") as f:
+        os.fsync(f.fileno())
+
+
+def _fsync_dir(path: str) -> None:
+    fd = os.open(path, os.O_RDONLY)
+    try:
+        os.fsync(fd)
+    finally:
+        os.close(fd)
