@@ -201,7 +201,11 @@ def load_checkpoint(trainer: Trainer) -> bool:
     if found is None:
         return False
     path, manifest = found
-    state = torch.load(os.path.join(path, STATE), weights_only=True)
+    try:
+        state = torch.load(os.path.join(path, STATE), weights_only=True)
+    except Exception as e:  # weights_only refuses anything but tensors and plain values
+        raise CheckpointError(f"{path}/{STATE} is not a plain state file ({type(e).__name__}: "
+                              f"{str(e).splitlines()[0] if str(e) else ''})") from None
     buffers = _buffers(trainer)
     if set(manifest["buffers"]) != set(buffers):
         raise CheckpointError(f"{path}: buffers {sorted(manifest['buffers'])}, this run has {sorted(buffers)}")
