@@ -68,7 +68,8 @@ def save_checkpoint(trainer: Trainer) -> str:
             path = os.path.join(root, n)
             _fsync(path)
             files[os.path.relpath(path, tmp)] = {"bytes": os.path.getsize(path), "sha256": _sha256(path)}
-    manifest = {"format": FORMAT, "episode": trainer.episode, "buffers": buffers, "files": files}
+    manifest = {"format": FORMAT, "episode": trainer.episode, "log_rows": trainer.logger.rows, "buffers": buffers,
+                "files": files}
     with open(os.path.join(tmp, MANIFEST), "w") as f:
         json.dump(manifest, f, indent=1, sort_keys=True)
         f.flush()

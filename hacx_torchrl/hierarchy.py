@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import dataclasses
+import math
 from typing import Literal, Sequence
 
 import torch
@@ -11,6 +12,7 @@ from tensordict.nn import TensorDictModuleBase
 from torch import nn
 
 from hacx_envs.goal_spec import HierarchySpec
+from hacx_torchrl import defaults as D
 from hacx_torchrl.level import Level
 
 __all__ = ["HierarchyConfig", "Hierarchy", "PRESETS", "preset"]
@@ -19,7 +21,7 @@ ExplorationKind = Literal["none", "rnd", "curiosity"]
 _KINDS = ("none", "rnd", "curiosity")
 
 
-@dataclasses.dataclass
+@dataclasses.dataclass(kw_only=True)
 class HierarchyConfig:
     """Everything that shapes a hierarchy; the presets below are instances.
 
@@ -46,18 +48,21 @@ class HierarchyConfig:
         eta: CHAC's mixing weight of the extrinsic reward (0.5).
     """
 
-    levels: int = 3
-    horizon: int | Sequence[int] = 10
-    noise: float | Sequence[float] = 0.2
-    random_action_prob: float = 0.3
-    subgoal_test_prob: float = 0.3
-    num_replay_goals: int = 2
+    levels: int = D.HAC_LEVELS
+    horizon: int | Sequence[int] = D.HORIZON
+    noise: float | Sequence[float] = D.NOISE
+    random_action_prob: float = D.RANDOM_ACTION_PROB
+    subgoal_test_prob: float = D.SUBGOAL_TEST_PROB
+    num_replay_goals: int = D.NUM_REPLAY_GOALS
     exploration: ExplorationKind | Sequence[ExplorationKind] = "none"
-    tau: float = 0.6
-    hidden: Sequence[int] = (64, 64, 64)
-    gamma: float = 0.98
+    tau: float = D.TAU
+    hidden: Sequence[int] = D.HIDDEN
+    gamma: float = D.GAMMA
     q_bound: float | Sequence[float] | None = None
-    eta: float = 0.5
+    eta: float = D.CHAC_ETA
+
+    def __post_init__(self) -> None:
+        self.validate()
 
     def per_level(self, name: str) -> list:
         value = getattr(self, name)
@@ -69,10 +74,11 @@ class HierarchyConfig:
         return value
 
     def validate(self) -> HierarchyConfig:
-        if not isinstance(self.levels, int) or self.levels < 1:
+        """Check every field (done on construction; call again after changing one)."""
+        if not _is_int(self.levels) or self.levels < 1:
             raise ValueError(f"HierarchyConfig.levels must be an int >= 1, got {self.levels!r}")
         for h in self.per_level("horizon"):
-            if not isinstance(h, int) or h < 1:
+            if not _is_int(h) or h < 1:
                 raise ValueError(f"HierarchyConfig.horizon: H must be an int >= 1 per level, got {self.horizon!r}")
         for kind in self.per_level("exploration"):
             if kind not in _KINDS:
@@ -82,14 +88,18 @@ class HierarchyConfig:
             raise ValueError("HierarchyConfig.exploration: 'rnd' (pi_e) is supported on the top level only")
         for name in ("random_action_prob", "subgoal_test_prob", "tau", "eta"):
             v = getattr(self, name)
-            if not 0.0 <= v <= 1.0:
-                raise ValueError(f"HierarchyConfig.{name} must be in [0, 1], got {v}")
-        if any(n < 0 for n in self.per_level("noise")):
-            raise ValueError(f"HierarchyConfig.noise must be >= 0, got {self.noise}")
-        if self.num_replay_goals < 0:
-            raise ValueError(f"HierarchyConfig.num_replay_goals must be >= 0, got {self.num_replay_goals}")
-        if not 0.0 <= self.gamma < 1.0:
-            raise ValueError(f"HierarchyConfig.gamma must be in [0, 1), got {self.gamma}")
+            if not _is_real(v) or not 0.0 <= v <= 1.0:
+                raise ValueError(f"HierarchyConfig.{name} must be in [0, 1], got {v!r}")
+        if not all(_is_real(n) and math.isfinite(n) and n >= 0 for n in self.per_level("noise")):
+            raise ValueError(f"HierarchyConfig.noise must be finite and >= 0, got {self.noise!r}")
+        if not _is_int(self.num_replay_goals) or self.num_replay_goals < 0:
+            raise ValueError(f"HierarchyConfig.num_replay_goals must be an int >= 0, got {self.num_replay_goals!r}")
+        if not _is_real(self.gamma) or not 0.0 <= self.gamma < 1.0:
+            raise ValueError(f"HierarchyConfig.gamma must be in [0, 1), got {self.gamma!r}")
+        if not all(_is_int(h) and h >= 1 for h in self.hidden):
+            raise ValueError(f"HierarchyConfig.hidden must be ints >= 1, got {self.hidden!r}")
+        if not all(q is None or (_is_real(q) and math.isfinite(q) and q > 0) for q in self.per_level("q_bound")):
+            raise ValueError(f"HierarchyConfig.q_bound must be None or finite numbers > 0, got {self.q_bound!r}")
         return self
 
     @property
@@ -99,6 +109,14 @@ class HierarchyConfig:
     @property
     def curious(self) -> list[bool]:
         return [k == "curiosity" for k in self.per_level("exploration")]
+
+
+def _is_int(v) -> bool:
+    return isinstance(v, int) and not isinstance(v, bool)
+
+
+def _is_real(v) -> bool:
+    return isinstance(v, (int, float)) and not isinstance(v, bool)
 
 
 def preset(name: str, levels: int | None = None, **overrides) -> HierarchyConfig:
@@ -118,16 +136,16 @@ def preset(name: str, levels: int | None = None, **overrides) -> HierarchyConfig
         base["exploration"] = ["none"] * (n - 1) + ["rnd"]
     if base.get("noise") == "growing":
         # HACx: more noise higher up. 0.1 at the bottom, +0.1 per level (project's choice).
-        base["noise"] = [round(0.1 + 0.1 * i, 3) for i in range(n)]
+        base["noise"] = [round(D.HACX_NOISE_BOTTOM + D.HACX_NOISE_STEP * i, 3) for i in range(n)]
     base.update(overrides)
     return HierarchyConfig(levels=n, **base).validate()
 
 
 PRESETS: dict[str, dict] = {
-    "hac": dict(levels=4, exploration="none", noise=0.2),
-    "hacx": dict(levels=4, exploration="top", noise="growing", tau=0.6),
-    "rnd": dict(levels=1, exploration="top", noise=0.2, tau=0.6),
-    "chac": dict(levels=4, exploration="curiosity", noise=0.2, eta=0.5),
+    "hac": dict(levels=D.PAPER_LEVELS, exploration="none"),
+    "hacx": dict(levels=D.PAPER_LEVELS, exploration="top", noise="growing"),
+    "rnd": dict(levels=1, exploration="top"),
+    "chac": dict(levels=D.PAPER_LEVELS, exploration="curiosity"),
 }
 
 

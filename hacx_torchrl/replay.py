@@ -8,6 +8,7 @@ import torch
 from torchrl.data import LazyTensorStorage, TensorDictReplayBuffer
 from torchrl.data.replay_buffers import RandomSampler
 
+from hacx_torchrl import defaults as D
 from hacx_torchrl.hierarchy import Hierarchy
 
 __all__ = ["buffer_state_dict", "hac_buffer_size", "load_buffer_state_dict", "make_replay_buffer", "make_replay_buffers"]
@@ -17,9 +18,9 @@ def hac_buffer_size(
     level: int,
     horizons: list[int],
     *,
-    num_replay_goals: int = 2,
-    episodes_to_store: int = 500,
-    ceiling: int = 10_000_000,
+    num_replay_goals: int = D.NUM_REPLAY_GOALS,
+    episodes_to_store: int = D.EPISODES_TO_STORE,
+    ceiling: int = D.HAC_BUFFER_CEILING,
 ) -> int:
     """HAC's buffer capacity for ``level``.
 
@@ -39,8 +40,8 @@ def make_replay_buffers(
     hierarchy: Hierarchy,
     *,
     sizes: list[int] | None = None,
-    episodes_to_store: int = 500,
-    max_size: int = 10_000_000,
+    episodes_to_store: int = D.EPISODES_TO_STORE,
+    max_size: int = D.MAX_BUFFER_SIZE,
     batch_size: int | None = None,
 ) -> list[TensorDictReplayBuffer]:
     """A :class:`~torchrl.data.TensorDictReplayBuffer` with :class:`~torchrl.data.LazyTensorStorage` per level.

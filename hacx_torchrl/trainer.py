@@ -15,6 +15,7 @@ import torch
 from tensordict import TensorDictBase
 from tqdm.auto import tqdm
 
+from hacx_torchrl import defaults as D
 from hacx_torchrl.checkpoint import latest_checkpoint, load_checkpoint, save_checkpoint
 from hacx_torchrl.collector import HierarchicalCollector, level_key, split_batch
 from hacx_torchrl.csv_logger import CSVLogger
@@ -54,20 +55,20 @@ class TrainerConfig:
         progress: show a tqdm bar.
     """
 
-    episodes: int = 1000
+    episodes: int = D.EPISODES
     max_steps: int | None = None
-    pretrain_episodes: int = 30
-    updates: int = 40
-    batch_size: int = 1024
-    lr: float = 1e-3
-    min_buffer: int = 250
-    eval_every: int = 100
-    test_episodes: int = 50
-    checkpoint_every: int = 100
-    episodes_to_store: int = 500
-    max_buffer_size: int = 2_000_000
+    pretrain_episodes: int = D.PRETRAIN_EPISODES
+    updates: int = D.UPDATES
+    batch_size: int = D.BATCH_SIZE
+    lr: float = D.LR
+    min_buffer: int = D.MIN_BUFFER
+    eval_every: int = D.EVAL_EVERY
+    test_episodes: int = D.TEST_EPISODES
+    checkpoint_every: int = D.CHECKPOINT_EVERY
+    episodes_to_store: int = D.EPISODES_TO_STORE
+    max_buffer_size: int = D.MAX_BUFFER_SIZE
     seed: int = 0
-    map_resolution: float = 1.0
+    map_resolution: float = D.MAP_RESOLUTION
     progress: bool = True
 
     def __post_init__(self) -> None:

@@ -71,27 +71,26 @@ def test_bad_input_exit_code_2_and_nothing_written(tmp_path, args, message):
 
 
 def test_noise_random_and_pretrain_flags_reach_the_run(tmp_path):
-    from hacx_torchrl.experiment import _check, _claim, build_parser, build_run, rebuild_run, run_config
+    from hacx_torchrl.experiment import _claim, build_parser, build_run, configs_from_args, rebuild_run
 
     parser = build_parser("reacher")
     argv = ["--walker", "point", "--levels", "2", "--noise", "0.1", "0.3", "--random-action-prob", "0.2", "--pretrain", "0",
             "--subgoal-velocity", "on"]
-    args = parser.parse_args(argv)
-    _check(parser, args, "reacher")
-    trainer = build_run("reacher", args, 0, str(tmp_path / "run"))
+    [config] = configs_from_args(parser, parser.parse_args(argv), "reacher")
+    trainer = build_run(config, str(tmp_path / "run"))
     assert [lvl.noise for lvl in trainer.agent.levels] == [0.1, 0.3]
     assert [lvl.random_action_prob for lvl in trainer.agent.levels] == [0.2, 0.2]
     assert trainer.config.pretrain_episodes == 0
     assert trainer.env.hierarchy_spec.subgoal.names == ("x", "y", "vx", "vy")
-    defaults = parser.parse_args(["--walker", "point"])
-    _check(parser, defaults, "reacher")
+    assert not (tmp_path / "run").exists()  # composing a run writes nothing
+    [defaults] = configs_from_args(parser, parser.parse_args(["--walker", "point"]), "reacher")
     assert defaults.pretrain == 25  # HAC's reacher
     # a run made before these flags existed (no such fields in its config.json) still resumes
-    config = run_config("reacher", defaults, 0)
-    old = {k: v for k, v in config.items() if k not in ("noise", "random_action_prob", "pretrain", "subgoal_velocity")}
+    old = {k: v for k, v in defaults.to_dict().items()
+           if k not in ("noise", "random_action_prob", "pretrain", "subgoal_velocity", "checkpoint_every")}
     (tmp_path / "old").mkdir()
     (tmp_path / "old" / "config.json").write_text(json.dumps(old))
-    _claim(parser, str(tmp_path / "old"), config, resume=True)  # no SystemExit
+    _claim(parser, str(tmp_path / "old"), defaults, resume=True)  # no SystemExit
     rebuilt = rebuild_run(str(tmp_path / "old"))  # what video.py and diagnose.py do with a saved run
     assert rebuilt.config.pretrain_episodes == 25 and rebuilt.env.hierarchy_spec.subgoal.dim == 2
 
@@ -129,12 +128,11 @@ def test_resume_after_sigkill(tmp_path):
     saved = torch.load(os.path.join(ckpt, "state.pt"), weights_only=True)["counters"]
     assert 0 < saved["episode"] < 40
 
-    from hacx_torchrl.experiment import build_parser, build_run, _check
+    from hacx_torchrl.experiment import build_parser, build_run, configs_from_args
 
     parser = build_parser("reacher")
-    ns = parser.parse_args(args)
-    _check(parser, ns, "reacher")
-    trainer = build_run("reacher", ns, 0, str(out))
+    [config] = configs_from_args(parser, parser.parse_args(args), "reacher")
+    trainer = build_run(config, str(out))
     assert trainer.load_checkpoint()
     assert [len(rb) for rb in trainer.buffers] == saved["buffer_sizes"]
     assert trainer.episode == saved["episode"] and trainer.logger.rows == saved["log_rows"]
@@ -236,37 +234,43 @@ def test_hac_reference_policy_loads_levys_layout_and_folds_the_goal_z(tmp_path):
 
 @pytest.mark.parametrize("method", ["hacx", "hac", "chac", "rnd"])
 def test_ant_defaults_are_the_settings_that_learned_and_point_keeps_the_presets(tmp_path, method):
-    from hacx_torchrl.experiment import _check, build_parser, build_run
+    from hacx_torchrl.experiment import build_parser, build_run, configs_from_args
     from hacx_torchrl.hierarchy import preset
 
     parser = build_parser("four_rooms")
-    ant = parser.parse_args(["--walker", "ant", "--method", method, "--levels", "1" if method == "rnd" else "3"])
-    _check(parser, ant, "four_rooms")
-    assert (ant.noise, ant.random_action_prob, ant.pretrain) == ([0.1], 0.2, 0)  # HAC's 2019 settings
-    trainer = build_run("four_rooms", ant, 0, str(tmp_path / "ant"))
+
+    def resolve(argv):
+        return configs_from_args(parser, parser.parse_args(argv), "four_rooms")[0]
+
+    ant = resolve(["--walker", "ant", "--method", method, "--levels", "1" if method == "rnd" else "3"])
+    assert (ant.noise, ant.random_action_prob, ant.pretrain) == ((0.1,), 0.2, 0)  # HAC's 2019 settings
+    trainer = build_run(ant, str(tmp_path / "ant"))
     assert all(lvl.noise == 0.1 and lvl.random_action_prob == 0.2 for lvl in trainer.agent.levels)
     assert trainer.config.pretrain_episodes == 0
-    point = parser.parse_args(["--walker", "point", "--method", method, "--levels", "1" if method == "rnd" else "3"])
-    _check(parser, point, "four_rooms")
+    point = resolve(["--walker", "point", "--method", method, "--levels", "1" if method == "rnd" else "3"])
     assert (point.noise, point.random_action_prob, point.pretrain) == (None, None, 30)
     expected = preset(method, levels=1 if method == "rnd" else 3)
-    trainer = build_run("four_rooms", point, 0, str(tmp_path / "point"))
+    trainer = build_run(point, str(tmp_path / "point"))
     assert [lvl.noise for lvl in trainer.agent.levels] == expected.per_level("noise")
     # HAC's final settings stay reachable by flags
-    final = parser.parse_args(["--walker", "ant", "--noise", "0.2", "--random-action-prob", "0.3", "--pretrain", "30"])
-    _check(parser, final, "four_rooms")
-    assert (final.noise, final.random_action_prob, final.pretrain) == ([0.2], 0.3, 30)
+    final = resolve(["--walker", "ant", "--noise", "0.2", "--random-action-prob", "0.3", "--pretrain", "30"])
+    assert (final.noise, final.random_action_prob, final.pretrain) == ((0.2,), 0.3, 30)
 
 
 def test_resume_keeps_the_saved_exploration_settings(tmp_path):
-    from hacx_torchrl.experiment import _check, build_parser
+    from hacx_torchrl.experiment import build_parser, configs_from_args
 
     parser = build_parser("four_rooms")
     (tmp_path / "old").mkdir()  # an ant run made before the walker defaults: None = the preset's
-    (tmp_path / "old" / "config.json").write_text(json.dumps({"noise": None, "random_action_prob": None, "pretrain": 30}))
+    saved = {"task": "four_rooms", "method": "hacx", "walker": "ant", "seed": 0, "levels": 4, "horizon": 10,
+             "episodes": 1000, "steps": None, "eval_every": 100, "test_episodes": 50, "batch_size": 1024, "updates": 40,
+             "tau": 0.6, "rnd_phase": 20, "noise": None, "random_action_prob": None, "pretrain": 30,
+             "subgoal_velocity": None}
+    (tmp_path / "old" / "config.json").write_text(json.dumps(saved))
     args = parser.parse_args(["--walker", "ant", "--out", str(tmp_path / "old"), "--resume"])
-    _check(parser, args, "four_rooms")
-    assert (args.noise, args.random_action_prob, args.pretrain) == (None, None, 30)
+    [config] = configs_from_args(parser, args, "four_rooms")
+    assert (config.noise, config.random_action_prob, config.pretrain) == (None, None, 30)
+    assert config.rooms == "diagonal"  # four rooms before --rooms existed: the paper's task
 
 
 def test_maze_recipe_trains_in_a_layout_file_and_records_it(tmp_path):
@@ -291,14 +295,14 @@ def test_maze_recipe_trains_in_a_layout_file_and_records_it(tmp_path):
 
 
 def test_point_speed_reaches_the_env_and_the_config(tmp_path):
-    from hacx_torchrl.experiment import _check, build_parser, build_run, run_config
+    from hacx_torchrl.experiment import build_parser, build_run, configs_from_args
 
     parser = build_parser("spiral_maze")
     args = parser.parse_args(["--walker", "point", "--point-speed", "0.2", "--levels", "2"])
-    _check(parser, args, "spiral_maze")
-    trainer = build_run("spiral_maze", args, 0, str(tmp_path / "run"))
+    [config] = configs_from_args(parser, args, "spiral_maze")
+    trainer = build_run(config, str(tmp_path / "run"))
     assert trainer.env.hierarchy_spec.max_actions == 5000  # 1,000 / 0.2
-    assert run_config("spiral_maze", args, 0)["point_speed"] == 0.2
+    assert config.to_dict()["point_speed"] == 0.2
 
 
 @pytest.mark.parametrize(

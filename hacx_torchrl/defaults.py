@@ -1,0 +1,66 @@
+"""Every default of a run in one place, each with where it comes from.
+
+HAC: Levy et al.'s public reference code (ant environments; ``shared/reference/``), the
+paper: HAC Explore (HACx), this project: a choice made here (with the reason). The
+component configs (:class:`~hacx_torchrl.HierarchyConfig`, :class:`~hacx_torchrl.TrainerConfig`),
+the presets and the recipes' :class:`~hacx_torchrl.run_config.RunConfig` read these names
+instead of repeating a number (docstrings may quote them).
+"""
+
+from __future__ import annotations
+
+# ----- the hierarchy (HierarchyConfig, presets) -----
+HAC_LEVELS = 3  # HAC's ant code: 3 levels (HierarchyConfig's default)
+PAPER_LEVELS = 4  # the paper's HACx/HAC/CHAC comparisons: 4 levels (the presets' and recipes' default)
+HORIZON = 10  # HAC: H = time_scale 10 per level
+NOISE = 0.2  # HAC (final code): Gaussian std, fraction of each level's half-range
+HACX_NOISE_BOTTOM, HACX_NOISE_STEP = 0.1, 0.1  # the paper says "more noise higher up"; the numbers are this project's
+RANDOM_ACTION_PROB = 0.3  # HAC (final code)
+SUBGOAL_TEST_PROB = 0.3  # HAC
+NUM_REPLAY_GOALS = 2  # HAC's ant code
+TAU = 0.6  # the paper: probability that pi_e drives an episode's top level
+HIDDEN = (64, 64, 64)  # HAC: 3 x 64 ReLU
+GAMMA = 0.98  # HAC
+CHAC_ETA = 0.5  # CHAC: weight of the extrinsic reward
+
+# ----- the schedule (TrainerConfig) -----
+EPISODES = 1000  # this project's budget per run (HAC's four rooms ran 1,000+)
+PRETRAIN_EPISODES = 30  # HAC's four rooms: 30 pre-training episodes
+UPDATES = 40  # HAC: updates per level per episode
+BATCH_SIZE = 1024  # HAC
+LR = 1e-3  # HAC: Adam, actors and critics
+MIN_BUFFER = 250  # HAC: a level learns once its buffer holds more
+EVAL_EVERY = 100  # HAC: training episodes between tests
+TEST_EPISODES = 50  # the paper (HAC: 100)
+CHECKPOINT_EVERY = 50  # this project: at most 50 episodes lost to a crash
+EPISODES_TO_STORE = 500  # HAC: replay capacity in episodes
+HAC_BUFFER_CEILING = 10_000_000  # HAC's formula's cap
+MAX_BUFFER_SIZE = 2_000_000  # this project: rows per level, for a 2-core machine's memory
+MAP_RESOLUTION = 1.0  # this project: visitation-map cell size (goal-space units)
+
+# ----- the RND curriculum -----
+RND_PHASE = 20  # this project: episodes per phase in the recipes (the paper gives no number)
+
+# ----- per domain and per walker (the recipes) -----
+# Training episodes, HAC pre-training episodes and RND phase length per domain. HAC's four
+# rooms ran 1,000+ episodes with 30 pre-training episodes; its reacher 25; the long
+# domains' budgets are this project's choice, sized to the 2-core machine.
+DOMAIN_DEFAULTS: dict[str, dict] = {
+    "four_rooms": dict(episodes=EPISODES, pretrain=PRETRAIN_EPISODES, rnd_phase=RND_PHASE),
+    "open_field": dict(episodes=EPISODES, pretrain=PRETRAIN_EPISODES, rnd_phase=RND_PHASE),
+    "spiral_maze": dict(episodes=EPISODES, pretrain=PRETRAIN_EPISODES, rnd_phase=RND_PHASE),
+    "reacher": dict(episodes=EPISODES, pretrain=25, rnd_phase=RND_PHASE),
+    "maze": dict(episodes=EPISODES, pretrain=PRETRAIN_EPISODES, rnd_phase=RND_PHASE),  # recipes/maze.py: your own grid
+}
+
+# Per walker: the exploration settings that learned on it here. The ant uses HAC's 2019
+# settings (noise 0.1 on every level and for every method, random actions 0.2, no
+# pre-training): with them the 3-level ant reacher learns (HAC 46 %, HACx 58 % at 500
+# episodes), with HAC's final ones (noise 0.2, random 0.3, pre-training 25/30) it did not
+# (2 % at 400); HACx's growing noise would give level 1's subgoals the velocity noise that
+# keeps level 0 from walking (docs/algorithm.md "Exploration settings"). The point keeps the
+# presets' and HAC's final settings, which learned on it. Explicit flags override these.
+WALKER_DEFAULTS: dict[str, dict] = {
+    "ant": dict(noise=[0.1], random_action_prob=0.2, pretrain=0),
+    "point": dict(),
+}

@@ -1,0 +1,224 @@
+"""One run's whole configuration: the recipes' command line is generated from it, ``config.json`` is it.
+
+CleanRL's single ``Args`` dataclass is the model: each field is typed, has its default (from
+:mod:`hacx_torchrl.defaults`) and a one-line help, and every check of a value happens here,
+on construction, with a message that names the field and the allowed values.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import math
+from typing import Any
+
+from hacx_torchrl import defaults as D
+from hacx_torchrl.hierarchy import PRESETS
+
+__all__ = ["ConfigError", "RunConfig"]
+
+_SEED_MAX = 2**32 - 1  # numpy's legacy RandomState (dm_control's task.random) takes seeds below 2**32
+FOUR_ROOMS_TASKS = ("diagonal", "random")  # hacx_envs.layouts.FOUR_ROOMS_TASKS (no env import here)
+
+
+class ConfigError(ValueError):
+    """A field's value is not allowed; ``str()`` is one line naming the flag and the allowed values."""
+
+    def __init__(self, field: str, message: str, *, label: str | None = None) -> None:
+        self.field, self.message = field, message
+        super().__init__(f"{label or '--' + field.replace('_', '-')} {message}")
+
+
+def _field(default: Any, help: str, **meta) -> Any:
+    return dataclasses.field(default=default, metadata={"help": help, **meta})
+
+
+@dataclasses.dataclass(kw_only=True, frozen=True)
+class RunConfig:
+    """One training run (one seed) of a recipe: what ``config.json`` holds.
+
+    ``None`` in ``levels``, ``episodes``, ``pretrain`` and ``rnd_phase`` means the method's
+    or the domain's default, and in ``noise``, ``random_action_prob`` and ``subgoal_velocity``
+    the preset's or the walker's; :meth:`resolved` fills them (the walker defaults only for
+    a new run: a saved ``None`` keeps meaning the preset's).
+
+    Examples:
+        >>> from hacx_torchrl.run_config import ConfigError, RunConfig
+        >>> cfg = RunConfig(task="reacher", walker="point").resolved()
+        >>> cfg.levels, cfg.episodes, cfg.pretrain
+        (4, 1000, 25)
+        >>> try:
+        ...     RunConfig(task="reacher", tau=float("nan"))
+        ... except ConfigError as e:
+        ...     print(e)
+        --tau must be in [0, 1] (a finite number), got nan
+    """
+
+    task: str = _field(None, "domain", choices=tuple(D.DOMAIN_DEFAULTS), cli=False)
+    method: str = _field("hacx", "algorithm preset", choices=tuple(sorted(PRESETS)))
+    walker: str = _field("ant", "robot", choices=("ant", "point"))
+    seed: int = _field(0, "seed of torch, numpy, the env and the collector", low=0, high=_SEED_MAX, cli=False)
+    levels: int | None = _field(None, f"number of levels (default: {D.PAPER_LEVELS}, the paper's; rnd: 1)", low=1)
+    horizon: int = _field(D.HORIZON, "H, attempts per level (HAC's; a 1-level agent uses the episode's action limit)",
+                          low=1, label="--horizon (H)")
+    episodes: int | None = _field(None, "training-episode budget (default: the domain's, "
+                                        f"{D.EPISODES} for every domain)", low=0)
+    steps: int | None = _field(None, "primitive-action budget, stops at whichever comes first (default: none)", low=0)
+    eval_every: int = _field(D.EVAL_EVERY, "training episodes between evaluations (HAC's)", low=1)
+    test_episodes: int = _field(D.TEST_EPISODES, "greedy episodes per evaluation (the paper's)", low=1)
+    batch_size: int = _field(D.BATCH_SIZE, "update batch size (HAC's)", low=1)
+    updates: int = _field(D.UPDATES, "updates per level per episode (HAC's)", low=1)
+    tau: float = _field(D.TAU, "HACx: probability of pi_e per episode (the paper's)", low=0.0, high=1.0)
+    noise: tuple[float, ...] | None = _field(
+        None, "Gaussian noise std as a fraction of the half-range: one value or one per level, bottom first "
+              f"(default: ant {D.WALKER_DEFAULTS['ant']['noise'][0]} on every level, HAC 2019; point: the preset's, "
+              f"HAC final {D.NOISE}, hacx {D.HACX_NOISE_BOTTOM} + {D.HACX_NOISE_STEP} per level)", nargs="+")
+    random_action_prob: float | None = _field(
+        None, f"probability of a uniform random action in training (default: ant "
+              f"{D.WALKER_DEFAULTS['ant']['random_action_prob']}, HAC 2019; point {D.RANDOM_ACTION_PROB}, HAC final)",
+        low=0.0, high=1.0)
+    pretrain: int | None = _field(
+        None, f"episodes collected before learning starts (default: ant {D.WALKER_DEFAULTS['ant']['pretrain']}, "
+              f"HAC 2019; point HAC's {D.PRETRAIN_EPISODES}, reacher {D.DOMAIN_DEFAULTS['reacher']['pretrain']}). "
+              "HAC's final ant settings: --noise 0.2 --random-action-prob 0.3 --pretrain 30", low=0)
+    subgoal_velocity: str | None = _field(
+        None, "velocity targets in the subgoals (default: the walker's: ant on, HAC's (x, y, z, vx, vy); point off); "
+              "ant off = (x, y, z)", choices=("on", "off"))
+    rooms: str | None = _field(
+        None, "diagonal: the paper's bottom-left to top-right task (default); random: HAC's task, a random goal room "
+              "and a start in another room", choices=FOUR_ROOMS_TASKS, tasks=("four_rooms",), task_default="diagonal")
+    point_speed: float | None = _field(
+        None, "point only: metres per action at full force (default 1.0; 0.2 moves as far per action as HAC's "
+              "trained ant; unset episode lengths scale by 1 / speed)")
+    layout: str | None = _field(
+        None, "a text grid: '#' wall, '.' free, 'S' start cells, 'G' goal cells, after a 'cell: <metres>' line "
+              "(docs/envs.md 'Your own maze')", tasks=("maze",), required=True, metavar="FILE", kind="path")
+    layout_grid: str | None = _field(None, "the grid text read from --layout (what the run uses)", cli=False,
+                                     kind="text")
+    rnd_phase: int | None = _field(None, f"HACx/rnd: episodes per RND curriculum phase (default: the domain's, "
+                                         f"{D.RND_PHASE} for every domain)", low=1)
+    checkpoint_every: int = _field(D.CHECKPOINT_EVERY, "training episodes between checkpoints (0: only at the end)",
+                                   low=0)
+
+    def __post_init__(self) -> None:
+        if self.task is None:
+            raise ConfigError("task", f"is required, one of {', '.join(D.DOMAIN_DEFAULTS)}")
+        for f in dataclasses.fields(self):
+            self._check_field(f, getattr(self, f.name))
+        if self.point_speed is not None and self.walker != "point":
+            raise ConfigError("point_speed", f"is for --walker point only, got --walker {self.walker}")
+        if self.point_speed is not None and not (math.isfinite(self.point_speed) and self.point_speed > 0):
+            raise ConfigError("point_speed", f"must be a number of metres > 0, got {self.point_speed}")
+        if (self.layout_grid is None) != (self.task != "maze"):
+            raise ConfigError("layout", f"a grid is needed for the maze task and only there (task {self.task})")
+        if self.rooms is not None and self.task != "four_rooms":
+            raise ConfigError("rooms", f"applies to four_rooms only, got {self.rooms!r} for {self.task}")
+        if self.method == "rnd" and self.levels is not None and self.levels != 1:
+            raise ConfigError("levels", f"must be 1 for --method rnd (the flat baseline), got {self.levels}")
+        levels = self.levels if self.levels is not None else (1 if self.method == "rnd" else D.PAPER_LEVELS)
+        if self.noise is not None and (
+            len(self.noise) not in (1, levels) or not all(math.isfinite(x) and x >= 0 for x in self.noise)
+        ):
+            raise ConfigError("noise", f"needs 1 or {levels} (one per level) values >= 0 (finite), got {list(self.noise)}")
+
+    @staticmethod
+    def _check_field(f: dataclasses.Field, v: Any) -> None:
+        meta, name = f.metadata, f.name
+        if v is None:
+            if f.default is None:
+                return
+            raise ConfigError(name, "is required")
+        if meta.get("kind") in ("path", "text"):
+            if not isinstance(v, str):
+                raise ConfigError(name, f"must be a string, got {v!r}")
+            return
+        if "choices" in meta:
+            if v not in meta["choices"]:
+                raise ConfigError(name, f"must be one of {', '.join(map(str, meta['choices']))}, got {v!r}")
+            return
+        values = v if meta.get("nargs") else (v,)
+        if meta.get("nargs") and (not isinstance(v, tuple) or not v):
+            raise ConfigError(name, f"needs one or more values, got {v!r}")
+        kind = int if f.type.startswith("int") else float
+        low, high = meta.get("low"), meta.get("high")
+        for x in values:
+            if isinstance(x, bool) or not isinstance(x, (int, float) if kind is float else int):
+                raise ConfigError(name, f"must be {'an int' if kind is int else 'a number'}, got {x!r}")
+        if low is None and high is None:
+            return  # checked with the other fields (noise: per level; point_speed: > 0)
+        if any(not math.isfinite(x) or (low is not None and x < low) or (high is not None and x > high) for x in values):
+            got = list(v) if meta.get("nargs") else v
+            bounds = f">= {_fmt(low)}" if high is None else f"in [{_fmt(low)}, {_fmt(high)}]"
+            what = " (a finite number)" if kind is float else ""
+            raise ConfigError(name, f"must be {bounds}{what}, got {got}", label=meta.get("label"))
+
+    # ----- defaults -----
+    def resolved(self, *, walker_defaults: bool = True) -> RunConfig:
+        """The same run with every ``None`` that stands for a default filled in.
+
+        ``walker_defaults``: apply :data:`~hacx_torchrl.defaults.WALKER_DEFAULTS` to unset
+        exploration fields (a new run); ``False`` keeps them ``None``, the preset's values
+        (a saved run, also one made before the walker defaults existed).
+        """
+        d = D.DOMAIN_DEFAULTS[self.task]
+        out = {}
+        if self.levels is None:
+            out["levels"] = 1 if self.method == "rnd" else D.PAPER_LEVELS
+        if self.episodes is None:
+            out["episodes"] = d["episodes"]
+        if self.rnd_phase is None:
+            out["rnd_phase"] = d["rnd_phase"]
+        if self.rooms is None and self.task == "four_rooms":
+            out["rooms"] = "diagonal"
+        if walker_defaults:
+            for name, value in D.WALKER_DEFAULTS[self.walker].items():
+                if getattr(self, name) is None:
+                    out[name] = tuple(value) if isinstance(value, list) else value
+        pretrain = out.get("pretrain", self.pretrain)
+        if pretrain is None:
+            out["pretrain"] = d["pretrain"]
+        return dataclasses.replace(self, **out)
+
+    # ----- config.json -----
+    def to_dict(self) -> dict:
+        return {f.name: (list(v) if isinstance(v := getattr(self, f.name), tuple) else v) for f in dataclasses.fields(self)}
+
+    @classmethod
+    def from_dict(cls, data: dict) -> RunConfig:
+        """A config read from ``config.json``; fields an older file lacks take the values they had then.
+
+        Those are ``None`` (the preset's or the domain's default) for the exploration flags,
+        ``subgoal_velocity`` and ``rooms`` (four_rooms was the paper's diagonal task), and
+        the field's default otherwise. Unknown fields (a newer version's) are refused.
+        """
+        if not isinstance(data, dict):
+            raise ConfigError("config", f"must be a JSON object, got {type(data).__name__}", label="config")
+        names = {f.name for f in dataclasses.fields(cls)}
+        unknown = sorted(set(data) - names)
+        if unknown:
+            raise ConfigError("config", f"has fields this version does not know: {unknown}", label="config")
+        data = dict(data)
+        if isinstance(data.get("noise"), list):
+            data["noise"] = tuple(data["noise"])
+        return cls(**data)
+
+    @classmethod
+    def load(cls, path: str) -> RunConfig:
+        """Read a ``config.json``; a missing, unreadable or invalid file raises :class:`ConfigError` (one line)."""
+        try:
+            with open(path) as f:
+                data = json.load(f)
+        except FileNotFoundError:
+            raise ConfigError("config", "is missing: not a run folder of this project", label=f"{path}:") from None
+        except (OSError, ValueError) as e:
+            raise ConfigError("config", f"is not valid JSON ({type(e).__name__}: {e})", label=f"{path}:") from None
+        try:
+            return cls.from_dict(data)
+        except ConfigError as e:
+            raise ConfigError(e.field, f"{e}", label=f"{path}:") from None
+        except TypeError as e:
+            raise ConfigError("config", f"is not a run config ({e})", label=f"{path}:") from None
+
+
+def _fmt(x: float) -> str:
+    return f"{x:g}" if isinstance(x, float) else str(x)
