@@ -14,12 +14,24 @@ your own maze. No torch here.
 
 from __future__ import annotations
 
+import ctypes.util
+import os
+import sys
 from typing import Any, Optional, Sequence, Union
 
-from dm_control.rl import control
+# Without a display dm_control's default backend (GLFW) warns "DISPLAY environment variable is
+# missing" at import: choose a headless backend first (EGL, else OSMesa), unless the user chose one.
+if (sys.platform.startswith("linux") and "MUJOCO_GL" not in os.environ
+        and not os.environ.get("DISPLAY") and not os.environ.get("WAYLAND_DISPLAY")):
+    for _backend, _lib in (("egl", "EGL"), ("osmesa", "OSMesa")):
+        if ctypes.util.find_library(_lib):
+            os.environ["MUJOCO_GL"] = _backend
+            break
 
-from . import ant, layouts, point
-from .goal_spec import GoalSpace, HierarchySpec
+from dm_control.rl import control  # noqa: E402
+
+from . import ant, layouts, point  # noqa: E402
+from .goal_spec import GoalSpace, HierarchySpec  # noqa: E402
 
 __all__ = ["load", "make_task", "ALL_TASKS", "TASKS_BY_DOMAIN", "GoalSpace", "HierarchySpec", "layouts", "ant", "point"]
 

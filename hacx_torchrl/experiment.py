@@ -27,7 +27,8 @@ from hacx_torchrl.rnd import RNDCurriculum
 from hacx_torchrl.run_config import ConfigError, RunConfig
 from hacx_torchrl.trainer import Trainer, TrainerConfig
 
-__all__ = ["DOMAIN_DEFAULTS", "WALKER_DEFAULTS", "build_parser", "configs_from_args", "main", "build_run", "rebuild_run"]
+__all__ = ["DOMAIN_DEFAULTS", "WALKER_DEFAULTS", "build_parser", "build_run", "check_output_file", "configs_from_args",
+           "main", "open_run", "rebuild_run"]
 
 _EXPLORATION_FIELDS = ("noise", "random_action_prob", "pretrain")
 # may change when a run is resumed (a longer budget, other evaluations); every other field may not
@@ -163,6 +164,28 @@ def rebuild_run(run_dir: str) -> Trainer:
     """
     config = RunConfig.load(os.path.join(run_dir, "config.json")).resolved(walker_defaults=False)
     return build_run(config, run_dir, progress=False)
+
+
+def open_run(parser: argparse.ArgumentParser, run_dir: str) -> Trainer:
+    """A saved run with its checkpoint loaded, for inspection (diagnose, video); reads only, exits 2 on a bad folder."""
+    if not os.path.isdir(run_dir):
+        parser.error(f"run: {run_dir} is not a folder")
+    try:
+        trainer = rebuild_run(run_dir)
+        if not trainer.load_checkpoint():
+            parser.error(f"run: {run_dir} has no checkpoint yet")
+    except (ConfigError, CheckpointError) as e:
+        parser.error(f"run: {e}")
+    return trainer
+
+
+def check_output_file(parser: argparse.ArgumentParser, path: str, flag: str = "--out") -> None:
+    """Exit 2 unless ``path`` can be written as a file: its folder exists and is writable, it is not a folder."""
+    folder = os.path.dirname(os.path.abspath(path))
+    if os.path.isdir(path):
+        parser.error(f"{flag}: {path} is a folder; give a file path")
+    if not os.path.isdir(folder) or not os.access(folder, os.W_OK | os.X_OK):
+        parser.error(f"{flag}: the folder of {path} does not exist or is not writable")
 
 
 def _claim(parser: argparse.ArgumentParser, run_dir: str, config: RunConfig, resume: bool) -> None:

@@ -11,10 +11,11 @@ import argparse
 
 import numpy as np
 import torch
-from dm_control import suite
 
-from hacx_torchrl import GoalEnv, Hierarchy, HierarchyConfig, RNDCurriculum, Trainer, TrainerConfig
+# hacx_envs first: on a headless machine it picks MuJoCo's EGL/OSMesa backend before dm_control loads
 from hacx_envs import GoalSpace, HierarchySpec
+from hacx_torchrl import GoalEnv, Hierarchy, HierarchyConfig, RNDCurriculum, Trainer, TrainerConfig
+from dm_control import suite  # noqa: E402
 
 
 def state_of(observation) -> np.ndarray:

@@ -15,24 +15,24 @@ import logging
 import torch
 
 from hacx_torchrl.diagnostics import actor_saturation, greedy_reach, hindsight_goal_stats, q_action_spread
-from hacx_torchrl.experiment import rebuild_run
+from hacx_torchrl.experiment import open_run
 
 if __name__ == "__main__":
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    p.add_argument("run", help="a run folder with config.json and checkpoint/")
+    p.add_argument("run", help="a run folder with config.json and checkpoint/ (read, never written)")
     p.add_argument("--samples", type=int, default=4096, help="replay rows per level (default: 4096)")
     p.add_argument("--distances", type=float, nargs="+", default=[1.0, 2.0, 3.0],
                    help="greedy-reach subgoal distances in metres, 4 directions each (default: 1 2 3)")
     p.add_argument("--trials", type=int, default=5, help="resets per greedy-reach subgoal (default: 5)")
     args = p.parse_args()
-    if args.samples < 1 or args.trials < 1 or any(d <= 0 for d in args.distances):
-        p.error("--samples and --trials must be >= 1 and --distances > 0")
+    if args.samples < 1 or args.trials < 1:
+        p.error(f"--samples and --trials must be >= 1, got {args.samples} and {args.trials}")
+    if not all(0 < d < float("inf") for d in args.distances):
+        p.error(f"--distances must be finite numbers > 0, got {args.distances}")
     torch.set_num_threads(1)
     logging.getLogger("torchrl").setLevel(logging.WARNING)  # no INFO line per replay storage
     torch.manual_seed(0)
-    trainer = rebuild_run(args.run)
-    if not trainer.load_checkpoint():
-        p.error(f"run: {args.run} has no checkpoint")
+    trainer = open_run(p, args.run)  # reads only: the run may still be training
     agent = trainer.agent
     print(f"{args.run}: episode {trainer.episode}")
     print("level  rows      HG share  HG reached  HG met at start  actor at bound  Q mean  Q std over actions")

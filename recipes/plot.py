@@ -1,5 +1,8 @@
 """Plot learning curves (mean +- 1 std over seeds per method) and RND maps of finished runs.
 
+The run folders are only read: every figure goes next to ``--out`` (RND maps as
+``<out>_rnd_<k>.png``, one per run that has maps, k in the order printed).
+
 Examples:
     python recipes/plot.py runs/spiral_maze/point_hacx runs/spiral_maze/point_hac --out docs/figures/spiral.png
     python recipes/plot.py runs/four_rooms/*/seed_* --out fig.png --x total_steps
@@ -9,6 +12,7 @@ import argparse
 import glob
 import os
 
+from hacx_torchrl.experiment import check_output_file
 from hacx_torchrl.figures import plot_learning_curves, plot_rnd_maps
 
 if __name__ == "__main__":
@@ -22,8 +26,13 @@ if __name__ == "__main__":
         dirs += [r] if os.path.exists(os.path.join(r, "log.csv")) else sorted(glob.glob(os.path.join(r, "seed_*")))
     if not dirs:
         p.error("runs: no run folder (with log.csv) found")
+    missing = [d for d in dirs if not os.path.isfile(os.path.join(d, "config.json"))]
+    if missing:
+        p.error(f"runs: {missing[0]} has log.csv but no config.json")
+    check_output_file(p, args.out)
     print(plot_learning_curves(dirs, args.out, x=args.x))
-    for d in dirs:
-        maps = plot_rnd_maps(d, os.path.join(d, "rnd_maps.png"))
+    stem = os.path.splitext(args.out)[0]
+    for k, d in enumerate(dirs):
+        maps = plot_rnd_maps(d, f"{stem}_rnd_{k}.png")
         if maps:
-            print(maps)
+            print(f"{maps} ({d})")
