@@ -26,9 +26,6 @@ substeps of 0.02 s (0.3 s simulated). Every case runs ``hacx_envs.load("ant", ta
                   sent to the main process;
       ``e-own``   two independent processes, each running its own ``HierarchicalCollector``
                   (no IPC, no waiting: the upper bound of a 2-process design).
-  (prototype) ``d1-fast, e-ms-fast, e-own-fast``: ``FastHierarchicalCollector``, defined
-                  below, which applies the profile's suggestions without touching the
-                  package (same transitions, bit for bit); measured only with ``--prototype``.
 
 Protocol. Two groups of spawned processes, started once, hold every case's runner: a "solo"
 process for the 1-process cases and the MultiSync drivers (whose workers are their own
@@ -44,8 +41,7 @@ received / the driver's wall time. Ratios (d/a, e/a, e/c) are taken between case
 same round, and the median over rounds is shown. Other programs on a shared machine slow
 some rounds: read min / median / max.
 
-The profile (``--profile-tasks``, four_rooms by default) then runs d1, e-own and e-ms (and the
-prototypes) again with CPU timers (``time.thread_time``) around the collector's parts: env
+The profile (``--profile-tasks``, four_rooms by default) then runs d1, e-own and e-ms again with CPU timers (``time.thread_time``) around the collector's parts: env
 step, physics, actor, noise, goal checks, transition writes, hindsight relabelling, the
 TensorDicts built at batch end, and for MultiSync the driver's CPU and the workers' idle
 time (IPC, waiting for the slower worker). It prints microseconds per primitive action.
@@ -54,7 +50,8 @@ Finally ``update_throughput.py`` measures gradient updates/s per level and the c
 learn split of HAC training episodes (skip with ``--no-updates``).
 
     python benchmarks/collector_throughput.py                    # everything, ~7-8 min on 2 cores
-    python benchmarks/collector_throughput.py --quick            # a smoke run, ~1.5 min
+    python benchmarks/collector_throughput.py --quick            # a short run, ~1.5 min
+    python benchmarks/collector_throughput.py --smoke --out /tmp/c.csv  # CI: does it run (numbers meaningless)
     python benchmarks/collector_throughput.py --tasks four_rooms --repeats 5 --frames 3000 --no-updates
 """
 
@@ -70,7 +67,6 @@ import argparse
 import csv
 import dataclasses
 import functools
-import math
 import multiprocessing as mp
 import platform
 import statistics
@@ -279,88 +275,6 @@ class HacxCollector:
 
 
 # ----------------------------------------------------------------------------------------
-# Prototype (not the package): the profile's suggestions, to measure what they buy
-# ----------------------------------------------------------------------------------------
-class FastHierarchicalCollector(HierarchicalCollector):
-    """``HierarchicalCollector`` with three changes that the profile suggests (ant tasks only).
-
-    1. Env step fast path: ``ctrl = action; mj_step(m, d, 15); task.after_step(physics)``
-       (flip recovery) and ``state = [qpos, qvel]``, skipping dm_control's
-       ``Environment.step`` (reward, termination, observation dict, ``TimeStep``), which the
-       collector does not use. No per-step divergence check (dm_control's
-       ``check_invalid_state``); GoalEnv's TorchRL-side state is left alone.
-    2. Goal checks: the ant's subgoal projection as one fancy index + one ``np.clip``
-       (``hacx_envs.ant.project_subgoal`` stacks five separately clipped columns: ~10 us),
-       the sub-levels' goals checked in one vectorised comparison instead of one per level,
-       the end goal and the closest distance with scalar arithmetic.
-    3. The batch is consolidated (``TensorDict.consolidate``: one storage), so a MultiSync
-       worker sends one shared-memory buffer instead of one file descriptor per tensor
-       (~55 tensors per episode), each of which costs the main process a socket handshake
-       (``multiprocessing.resource_sharer``).
-
-    Same random draws in the same order, same transitions (checked by ``--check-prototype``).
-    """
-
-    def __init__(self, *args, **kwargs) -> None:
-        super().__init__(*args, **kwargs)
-        genv = self.goal_env
-        base = genv.base_env
-        physics = base.physics
-        m, d = physics.model.ptr, physics.data.ptr
-        n_sub, after_step = round(base.control_timestep() / physics.timestep()), base.task.after_step
-        qpos, qvel, ctrl = d.qpos, d.qvel, d.ctrl
-        self._mj_step = mujoco.mj_step  # an attribute, so the profiler can time it
-
-        def step_numpy(action: np.ndarray) -> np.ndarray:
-            # GoalEnv's own TorchRL-side state is not updated: the collector never reads it
-            ctrl[:] = action
-            self._mj_step(m, d, n_sub)
-            after_step(physics)  # flip recovery, goal flag
-            return np.concatenate((qpos, qvel))
-
-        genv.step_numpy = step_numpy
-        sub = genv.hierarchy_spec.subgoal
-        # hacx_envs.ant.project_subgoal = (x, y, min(z, 1), clip(vx, +-3), clip(vy, +-3))
-        self._sub_index = np.array([0, 1, 2, 15, 16])
-        self._sub_low = np.array([-np.inf, -np.inf, -np.inf, sub.low[3], sub.low[4]])
-        self._sub_high = np.array([np.inf, np.inf, sub.high[2], sub.high[3], sub.high[4]])
-        self._sub_threshold = np.asarray(self.threshold[0])
-        self._end_threshold = tuple(float(t) for t in self.threshold[-1])
-
-    def _step(self, action: np.ndarray) -> np.ndarray:
-        state = self.goal_env.step_numpy(action)
-        self._steps += 1
-        k, goals, status = self.k, self._goals, self._status
-        pe = state[:2]  # project_end_goal: torso (x, y)
-        self._trace[self._steps] = pe
-        top, (tx, ty) = goals[k - 1], self._end_threshold
-        dx, dy = float(top[0] - pe[0]), float(top[1] - pe[1])
-        dist = math.hypot(dx, dy)
-        if dist < self._closest:
-            self._closest = dist
-        ps = np.clip(state[self._sub_index], self._sub_low, self._sub_high)
-        ok = (np.abs(np.array(goals[: k - 1]) - ps) <= self._sub_threshold).all(1).tolist()
-        ok.append(abs(dx) <= tx and abs(dy) <= ty)
-        self._proj = [ps] * (k - 1) + [pe]
-        self._max_level = -1
-        for j in range(k):
-            status[j] = ok[j]
-            if ok[j]:
-                self._max_level = j
-        if ok[k - 1]:
-            self._success = True
-        return state
-
-    def rollout(self):
-        batch = super().rollout()
-        self._before_consolidate(batch)
-        return batch.consolidate()
-
-    def _before_consolidate(self, batch) -> None:
-        """A hook for the profiler."""
-
-
-# ----------------------------------------------------------------------------------------
 # The cases
 # ----------------------------------------------------------------------------------------
 @dataclasses.dataclass(frozen=True)
@@ -384,20 +298,16 @@ CASES: dict[str, Case] = {
         Case("a1-hacx", "a", "bare mj_step(nstep=15), HACx episode's actions", 1, 1, BareReplay),
         Case("b1", "b", "dm_control env.step", 1, 1, DmEnvStep),
         Case("d1", "d", "HierarchicalCollector, HACx 4 levels", 1, 1, _hacx()),
-        Case("d1-fast", "d", "prototype FastHierarchicalCollector", 1, 1, _hacx(None, FastHierarchicalCollector)),
         Case("c1", "c", "torchrl Collector, flat MLP + noise", 1, 1, FlatCollector),
         Case("c2", "c", "torchrl MultiSyncCollector x2, flat MLP + noise", 2, 1,
              functools.partial(FlatCollector, workers=2)),
         Case("e-ms", "e", "MultiSyncCollector(HierarchicalCollector) x2", 2, 1, _hacx(2)),
-        Case("e-ms-fast", "e", "MultiSyncCollector(prototype) x2", 2, 1, _hacx(2, FastHierarchicalCollector)),
         Case("e-own", "e", "2 processes x HierarchicalCollector", 2, 2, _hacx()),
-        Case("e-own-fast", "e", "2 processes x prototype", 2, 2, _hacx(None, FastHierarchicalCollector)),
         Case("a2", "a", "bare mj_step(nstep=15), uniform random actions", 2, 2, BareMujoco),
         Case("a2-hacx", "a", "bare mj_step(nstep=15), HACx episode's actions", 2, 2, BareReplay),
         Case("b2", "b", "dm_control env.step", 2, 2, DmEnvStep),
     )
 }
-PROTOTYPES = ("d1-fast", "e-ms-fast", "e-own-fast")
 
 RATIOS = (  # label, numerator, denominator, target; ratios of the same round
     ("e-own / a2 (2 processes)", "e-own", "a2", 0.9),
@@ -413,14 +323,6 @@ RATIOS = (  # label, numerator, denominator, target; ratios of the same round
     ("c2 / a2", "c2", "a2", None),
     ("a2 / a1 (2-process scaling of the limit)", "a2", "a1", None),
     ("a1-hacx / a1 (physics cost of the actions)", "a1-hacx", "a1", None),
-    ("prototype: d1-fast / d1", "d1-fast", "d1", None),
-    ("prototype: e-own-fast / e-own", "e-own-fast", "e-own", None),
-    ("prototype: e-ms-fast / e-ms", "e-ms-fast", "e-ms", None),
-    ("prototype: d1-fast / a1", "d1-fast", "a1", None),
-    ("prototype: e-own-fast / a2", "e-own-fast", "a2", 0.9),
-    ("prototype: e-ms-fast / a2", "e-ms-fast", "a2", 0.9),
-    ("prototype: e-own-fast / c2", "e-own-fast", "c2", 2.0),
-    ("prototype: e-ms-fast / c2", "e-ms-fast", "c2", 2.0),
 )
 
 
@@ -539,7 +441,7 @@ def measure_task(groups: dict[int, Group], task: str, names: list[str], frames: 
 # Profile: where a primitive action's time goes inside HierarchicalCollector
 # ----------------------------------------------------------------------------------------
 CPU_PARTS = (
-    ("physics", "mj_step x15 (dm_control Physics.step, or mj_step itself in the prototype)"),
+    ("physics", "mj_step x15 (dm_control Physics.step)"),
     ("env_other", "rest of GoalEnv.step_numpy: dm_control's Environment.step, task hooks, flip check, obs dict"),
     ("actor", "numpy actor forward passes (every level's calls)"),
     ("noise", "rest of _act: rng draws, Gaussian noise, clipping, subgoal-test draws"),
@@ -589,11 +491,8 @@ class _Profiled:
         super().__init__(*args, **kwargs)
         self._acc = acc = defaultdict(float)
         genv = self.goal_env
-        if hasattr(self, "_mj_step"):  # the prototype calls mj_step itself
-            self._mj_step = _timed(self._mj_step, acc, "physics")
-        else:
-            physics = genv.base_env.physics
-            physics.step = _timed(physics.step, acc, "physics")
+        physics = genv.base_env.physics
+        physics.step = _timed(physics.step, acc, "physics")
         genv.step_numpy = _timed(genv.step_numpy, acc, "step_numpy")
         genv.reset_numpy = _timed(genv.reset_numpy, acc, "reset")
         for name in ("_act", "_step", "_hindsight_goals", "_run_episode", "_collect"):
@@ -631,17 +530,10 @@ class ProfiledHierarchicalCollector(_Profiled, HierarchicalCollector):
     pass
 
 
-class ProfiledFastHierarchicalCollector(_Profiled, FastHierarchicalCollector):
-    pass
-
-
 PROFILE_CASES = {
     "d1": _hacx(None, ProfiledHierarchicalCollector),
     "e-own": _hacx(None, ProfiledHierarchicalCollector),
     "e-ms": _hacx(2, ProfiledHierarchicalCollector),
-    "d1-fast": _hacx(None, ProfiledFastHierarchicalCollector),
-    "e-own-fast": _hacx(None, ProfiledFastHierarchicalCollector),
-    "e-ms-fast": _hacx(2, ProfiledFastHierarchicalCollector),
 }
 # every case a pool worker may be asked to build
 ALL_CASES = {**CASES, **{f"profile-{k}": dataclasses.replace(CASES[k], name=f"profile-{k}", make=make)
@@ -720,22 +612,6 @@ def profile_task(groups: dict[int, Group], task: str, names: list[str], frames: 
     return rows
 
 
-def check_prototype(task: str, seed: int) -> bool:
-    """FastHierarchicalCollector gives the same batch as HierarchicalCollector, bit for bit."""
-    batches = []
-    for cls in (HierarchicalCollector, FastHierarchicalCollector):
-        env = make_goal_env(task, seed)
-        torch.manual_seed(seed)
-        collector = cls(env, make_hacx_agent(env.hierarchy_spec), frames_per_batch=1, total_frames=-1)
-        collector.set_seed(seed)
-        batches.append(collector.rollout())
-    a, b = batches
-    same = all(torch.equal(a[k], b[k]) for k in a.keys(True, True))
-    print(f"# prototype check on {task}: {a['collector', 'traj_ids'].numel()} actions, "
-          f"{'identical batches' if same else 'BATCHES DIFFER'}", flush=True)
-    return same
-
-
 # ----------------------------------------------------------------------------------------
 # Report
 # ----------------------------------------------------------------------------------------
@@ -795,7 +671,7 @@ def write_csv(path: Path, rows: list[dict]) -> None:
         w = csv.DictWriter(f, fieldnames=fields)
         w.writeheader()
         w.writerows(rows)
-    print(f"wrote {path.relative_to(HERE.parent)}")
+    print(f"wrote {path}")
 
 
 def _load() -> str:
@@ -807,9 +683,6 @@ def main() -> None:
                                      formatter_class=argparse.RawDescriptionHelpFormatter, epilog=__doc__)
     parser.add_argument("--tasks", nargs="+", default=list(TASKS), choices=list(hacx_envs.TASKS_BY_DOMAIN["ant"]))
     parser.add_argument("--cases", nargs="+", default=list(CASES), choices=list(CASES))
-    parser.add_argument("--prototype", action="store_true",
-                        help="also measure the prototype FastHierarchicalCollector (its goal checks and the "
-                             "consolidated batches are in the package now; its env fast path gave no gain)")
     parser.add_argument("--repeats", type=int, default=5, help="timed rounds per task")
     parser.add_argument("--frames", type=int, default=1000, help="primitive actions per timed run (at least)")
     parser.add_argument("--warmup", type=int, default=200, help="actions of warm-up per case (at least)")
@@ -820,22 +693,24 @@ def main() -> None:
     parser.add_argument("--no-updates", action="store_true", help="skip update_throughput.py")
     parser.add_argument("--quick", action="store_true",
                         help="smoke run: four_rooms, 2 rounds of 700 actions, short profile and updates")
+    parser.add_argument("--smoke", action="store_true",
+                        help="CI smoke run: does it run and write its CSVs (tiny sizes, numbers meaningless)")
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--out", type=Path, default=RESULTS / "collector_throughput.csv")
     args = parser.parse_args()
-    args.no_prototype = not args.prototype
     if args.quick:
         args.tasks, args.repeats, args.frames, args.warmup = ["four_rooms"], 2, 700, 100
         args.profile_frames, args.profile_rounds = 700, 1
-    args.cases = [c for c in CASES if c in args.cases and not (args.no_prototype and c in PROTOTYPES)]
+    if args.smoke:
+        args.tasks, args.repeats, args.frames, args.warmup = ["four_rooms"], 1, 20, 1
+        args.profile_frames, args.profile_rounds = 20, 1
+    args.cases = [c for c in CASES if c in args.cases]
 
     t_start = time.perf_counter()
     print(f"# {time.strftime('%Y-%m-%d %H:%M')}  {os.cpu_count()} CPUs ({platform.processor() or platform.machine()}), "
           f"python {platform.python_version()}, torch {torch.__version__}, torchrl {torchrl.__version__}, "
           f"mujoco {mujoco.__version__}; load average before {_load()}")
     print(f"# {' '.join(sys.argv)}", flush=True)
-    if any(c in PROTOTYPES for c in args.cases):
-        check_prototype("four_rooms", args.seed)
     rows, ratio_rows, profile_rows = [], [], []
     groups = start_groups()
     try:
@@ -845,8 +720,8 @@ def main() -> None:
             rows += r
             ratio_rows += rr
         write_csv(args.out, rows + ratio_rows)
-        names = [n for n in PROFILE_CASES if not (args.no_prototype and n in PROTOTYPES)]
         for task in args.profile_tasks:
+            names = [n for n in PROFILE_CASES if n in args.cases]  # profile only the cases measured
             profile_rows += profile_task(groups, task, names, args.profile_frames, args.profile_rounds, args.seed)
     finally:
         stop_groups(groups)
@@ -858,7 +733,7 @@ def main() -> None:
         sys.path.insert(0, str(HERE))
         import update_throughput
 
-        update_throughput.run(quick=args.quick)
+        update_throughput.run(quick=args.quick, smoke=args.smoke, results=args.out.parent)
     print(f"# done in {time.perf_counter() - t_start:.0f} s; load average after {_load()}")
 
 

@@ -15,6 +15,7 @@
 
     python benchmarks/update_throughput.py            # ~1 min
     python benchmarks/update_throughput.py --quick
+    python benchmarks/update_throughput.py --smoke --results /tmp/r   # CI: does it run (numbers meaningless)
 """
 
 from __future__ import annotations
@@ -164,12 +165,15 @@ def write_csv(path: Path, rows: list[dict]) -> None:
         w = csv.DictWriter(f, fieldnames=list(dict.fromkeys(k for r in rows for k in r)))
         w.writeheader()
         w.writerows(rows)
-    print(f"wrote {path.relative_to(RESULTS.parent.parent)}")
+    print(f"wrote {path}")
 
 
-def run(quick: bool = False, n: int = 50, repeats: int = 3, episodes: int = 4) -> None:
+def run(quick: bool = False, n: int = 50, repeats: int = 3, episodes: int = 4, *, smoke: bool = False,
+        results: Path = RESULTS, updates: int = 40) -> None:
     if quick:
         n, repeats, episodes = 10, 2, 2
+    if smoke:
+        n, repeats, episodes, updates = 2, 1, 1, 2
     rows = update_rates(n, repeats)
     print(f"\n### gradient updates/s per level: batch {BATCH}, 3x64, CPU 1 thread, min / median / max of {repeats}"
           f" x {n} updates (HACx 4 levels, ant four_rooms dims)")
@@ -179,10 +183,10 @@ def run(quick: bool = False, n: int = 50, repeats: int = 3, episodes: int = 4) -
         cells = [f"{r[f'{k}_min']:,.0f} / {r[f'{k}_median']:,.0f} / {r[f'{k}_max']:,.0f}" if f"{k}_min" in r else "-"
                  for k in ("update", "sample", "sample_update")]
         print(f"| {r['head']} | {r['obs']} / {r['goal']} / {r['action']} | " + " | ".join(cells) + " |")
-    write_csv(RESULTS / "update_throughput.csv", rows)
+    write_csv(results / "update_throughput.csv", rows)
 
-    split = episode_split(episodes, 40)
-    print(f"\n### one HAC training episode (3 levels, H = 10, ant four_rooms, 40 updates per level at batch {BATCH})")
+    split = episode_split(episodes, updates)
+    print(f"\n### one HAC training episode (3 levels, H = 10, ant four_rooms, {updates} updates per level at batch {BATCH})")
     print("| episode | actions | collect s | learn s | learn share |")
     print("|---|---|---|---|---|")
     for r in split:
@@ -190,7 +194,7 @@ def run(quick: bool = False, n: int = 50, repeats: int = 3, episodes: int = 4) -
     c = statistics.median(r["collect_s"] for r in split)
     lt = statistics.median(r["learn_s"] for r in split)
     print(f"| median | | {c:.2f} | {lt:.2f} | {lt / (c + lt):.2f} |")
-    write_csv(RESULTS / "episode_split.csv", split)
+    write_csv(results / "episode_split.csv", split)
 
 
 def main() -> None:
@@ -199,8 +203,10 @@ def main() -> None:
     parser.add_argument("--repeats", type=int, default=3)
     parser.add_argument("--episodes", type=int, default=4, help="timed HAC training episodes")
     parser.add_argument("--quick", action="store_true")
+    parser.add_argument("--smoke", action="store_true", help="CI smoke run: tiny sizes, numbers meaningless")
+    parser.add_argument("--results", type=Path, default=RESULTS, help="folder of the CSVs (default: benchmarks/results)")
     args = parser.parse_args()
-    run(args.quick, args.updates, args.repeats, args.episodes)
+    run(args.quick, args.updates, args.repeats, args.episodes, smoke=args.smoke, results=args.results)
 
 
 if __name__ == "__main__":

@@ -1,0 +1,46 @@
+"""Each benchmark script runs at a tiny size and writes its CSVs (a smoke test: no timing is checked)."""
+
+from __future__ import annotations
+
+import os
+import subprocess
+import sys
+
+import pandas as pd
+import pytest
+
+ROOT = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
+
+
+def _run(script, *args):
+    env = {**os.environ, "OMP_NUM_THREADS": "1", "PYTHONPATH": ROOT + os.pathsep + os.environ.get("PYTHONPATH", "")}
+    out = subprocess.run([sys.executable, os.path.join(ROOT, "benchmarks", script), *args], capture_output=True,
+                         text=True, timeout=900, env=env, cwd=ROOT)
+    assert out.returncode == 0, out.stderr[-3000:]
+    return out
+
+
+def _rows(path) -> int:
+    assert path.exists(), f"{path} was not written"
+    return len(pd.read_csv(path))
+
+
+def test_env_step(tmp_path):
+    _run("env_step.py", "--domain", "point", "--tasks", "reacher", "--processes", "1", "--actions", "20",
+         "--repeats", "1", "--warmup", "1", "--out", str(tmp_path / "env_step.csv"))
+    assert _rows(tmp_path / "env_step.csv") == 2  # env.step and bare mj_step
+
+
+@pytest.mark.learning  # an ant training episode and 4 levels of updates: minutes on a loaded 2-core machine
+def test_update_throughput(tmp_path):
+    _run("update_throughput.py", "--smoke", "--results", str(tmp_path))
+    assert _rows(tmp_path / "update_throughput.csv") >= 5  # 4 levels + pi_e (+ the plain-torch reference)
+    assert _rows(tmp_path / "episode_split.csv") == 1
+
+
+@pytest.mark.learning  # spawns its measuring processes: about a minute on 2 cores
+def test_collector_throughput(tmp_path):
+    out = tmp_path / "collector_throughput.csv"
+    _run("collector_throughput.py", "--smoke", "--cases", "a1", "d1", "e-own", "--no-updates", "--out", str(out))
+    assert _rows(out) >= 3
+    assert _rows(tmp_path / "collector_throughput_profile.csv") == 2  # d1 and e-own profiled
