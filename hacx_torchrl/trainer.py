@@ -107,7 +107,7 @@ def exploration_batch(batch: TensorDictBase, rnd: RNDCurriculum) -> TensorDictBa
     their penalty -H.
     """
     penalty = (batch.get("transition_type") == int(TransitionType.SUBGOAL_TEST)).unsqueeze(-1)
-    r_new = rnd.reward(batch.get(("next", "achieved_goal")))
+    r_new = rnd(batch).get(rnd.out_keys[0])  # the curriculum's replay-buffer path: the one RND reward code
     batch.set(("next", "reward"), torch.where(penalty, batch.get(("next", "reward")), r_new))
     batch.set(("next", "no_bootstrap"), penalty | (r_new == 0))
     return batch

@@ -242,3 +242,27 @@ def test_penalty_is_minus_H_of_the_testing_level():
         (0.0, 2.4, 1.2, 1.2, -1.0, False, HG),
         (1.2, 2.4, 2.4, 2.4, 0.0, True, HG),
     ]
+
+
+def test_state_dict_resumes_the_same_episodes_and_leaves_the_policy_to_its_owner():
+    import hacx_envs
+    from hacx_torchrl import preset
+
+    def build(seed):
+        env = GoalEnv(hacx_envs.load("point", "reacher", task_kwargs={"random": seed}))
+        torch.manual_seed(0)
+        agent = Hierarchy(preset("hac", levels=2, horizon=5), env.hierarchy_spec)
+        col = HierarchicalCollector(env, agent, frames_per_batch=1, total_frames=-1)
+        col.set_seed(seed)
+        return col
+
+    col = build(0)
+    col.rollout()
+    sd = col.state_dict()
+    assert "policy_state_dict" not in sd and sd["episode"] == 1
+    want = col.rollout()
+    other = build(7)  # other seeds everywhere: only the loaded state can make it agree
+    other.load_state_dict(sd)
+    got = other.rollout()
+    assert torch.equal(got["level_0", "action"], want["level_0", "action"])
+    assert got["episodes", "episode"].tolist() == [1]

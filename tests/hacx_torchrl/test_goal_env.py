@@ -74,3 +74,15 @@ def test_bad_env_and_missing_spec():
         GoalEnv(object())
     with pytest.raises(ValueError, match="spec"):
         GoalEnv(LineEnv())
+
+
+def test_state_dict_restores_the_goal_and_start_draws():
+    env = GoalEnv(hacx_envs.load("point", "reacher", task_kwargs={"random": 0}))
+    env.set_seed(3)
+    env.reset_numpy()
+    saved = env.state_dict()
+    after = [tuple(np.concatenate(env.reset_numpy())) for _ in range(3)]
+    other = GoalEnv(hacx_envs.load("point", "reacher", task_kwargs={"random": 99}))
+    other.load_state_dict(saved)
+    assert [tuple(np.concatenate(other.reset_numpy())) for _ in range(3)] == after
+    assert len(set(after)) == 3  # the draws differ from reset to reset: the state is what made them equal
