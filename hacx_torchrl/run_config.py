@@ -85,7 +85,7 @@ class RunConfig:
         None, "velocity targets in the subgoals (default: the walker's: ant on, HAC's (x, y, z, vx, vy); point off); "
               "ant off = (x, y, z)", choices=("on", "off"))
     rooms: str | None = _field(
-        None, "diagonal: the paper's bottom-left to top-right task (default); random: HAC's task, a random goal room "
+        None, "diagonal: the paper's bottom-left to top-right task; random: HAC's task, a random goal room "
               "and a start in another room", choices=FOUR_ROOMS_TASKS, tasks=("four_rooms",), task_default="diagonal")
     point_speed: float | None = _field(
         None, "point only: metres per action at full force (default 1.0; 0.2 moves as far per action as HAC's "
