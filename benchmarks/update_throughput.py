@@ -19,6 +19,7 @@
 
     python benchmarks/update_throughput.py            # ~1 min
     python benchmarks/update_throughput.py --quick
+    python benchmarks/update_throughput.py --smoke --results /tmp/r   # CI: does it run (numbers meaningless)
 """
 
 from __future__ import annotations
@@ -194,13 +195,15 @@ def write_csv(path: Path, rows: list[dict]) -> None:
         w = csv.DictWriter(f, fieldnames=list(dict.fromkeys(k for r in rows for k in r)))
         w.writeheader()
         w.writerows(rows)
-    print(f"wrote {path.relative_to(RESULTS.parent.parent)}")
+    print(f"wrote {path}")
 
 
 def run(quick: bool = False, n: int = 50, repeats: int = 3, episodes: int = 4, compile_: bool = False,
-        split: bool = True) -> None:
+        split: bool = True, *, smoke: bool = False, results: Path = RESULTS, updates: int = 40) -> None:
     if quick:
         n, repeats, episodes = 10, 2, 2
+    if smoke:
+        n, repeats, episodes, updates = 2, 1, 1, 2
     rows = update_rates(n, repeats, compile_)
     print(f"\n### gradient updates/s per level: batch {BATCH}, 3x64, CPU 1 thread, min / median / max of {repeats}"
           f" x {n} updates (HACx 4 levels, ant four_rooms dims)")
@@ -214,12 +217,12 @@ def run(quick: bool = False, n: int = 50, repeats: int = 3, episodes: int = 4, c
     ref = next(r for r in rows if r["head"] == "level 0, plain torch (reference)")
     print(f"level 0: ms per update, update_tensors / plain-torch reference (medians): "
           f"{ref['update_median'] / rows[0]['update_tensors_median']:.2f} (target <= 1.1)")
-    write_csv(RESULTS / "update_throughput.csv", rows)
+    write_csv(results / "update_throughput.csv", rows)
     if not split:
         return
 
-    split = episode_split(episodes, 40)
-    print(f"\n### one HAC training episode (3 levels, H = 10, ant four_rooms, 40 updates per level at batch {BATCH})")
+    split = episode_split(episodes, updates)
+    print(f"\n### one HAC training episode (3 levels, H = 10, ant four_rooms, {updates} updates per level at batch {BATCH})")
     print("| episode | actions | collect s | learn s | learn share |")
     print("|---|---|---|---|---|")
     for r in split:
@@ -227,7 +230,7 @@ def run(quick: bool = False, n: int = 50, repeats: int = 3, episodes: int = 4, c
     c = statistics.median(r["collect_s"] for r in split)
     lt = statistics.median(r["learn_s"] for r in split)
     print(f"| median | | {c:.2f} | {lt:.2f} | {lt / (c + lt):.2f} |")
-    write_csv(RESULTS / "episode_split.csv", split)
+    write_csv(results / "episode_split.csv", split)
 
 
 def main() -> None:
@@ -238,8 +241,11 @@ def main() -> None:
     parser.add_argument("--quick", action="store_true")
     parser.add_argument("--compile", action="store_true", help="also time the plain-torch update under torch.compile")
     parser.add_argument("--no-split", action="store_true", help="skip the episode split")
+    parser.add_argument("--smoke", action="store_true", help="CI smoke run: tiny sizes, numbers meaningless")
+    parser.add_argument("--results", type=Path, default=RESULTS, help="folder of the CSVs (default: benchmarks/results)")
     args = parser.parse_args()
-    run(args.quick, args.updates, args.repeats, args.episodes, args.compile, not args.no_split)
+    run(args.quick, args.updates, args.repeats, args.episodes, args.compile, not args.no_split, smoke=args.smoke,
+        results=args.results)
 
 
 if __name__ == "__main__":

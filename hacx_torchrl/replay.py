@@ -8,18 +8,19 @@ import torch
 from torchrl.data import LazyTensorStorage, TensorDictReplayBuffer
 from torchrl.data.replay_buffers import RandomSampler
 
+from hacx_torchrl import defaults as D
 from hacx_torchrl.hierarchy import Hierarchy
 
-__all__ = ["hac_buffer_size", "make_replay_buffer", "make_replay_buffers"]
+__all__ = ["buffer_state_dict", "hac_buffer_size", "load_buffer_state_dict", "make_replay_buffer", "make_replay_buffers"]
 
 
 def hac_buffer_size(
     level: int,
     horizons: list[int],
     *,
-    num_replay_goals: int = 2,
-    episodes_to_store: int = 500,
-    ceiling: int = 10_000_000,
+    num_replay_goals: int = D.NUM_REPLAY_GOALS,
+    episodes_to_store: int = D.EPISODES_TO_STORE,
+    ceiling: int = D.HAC_BUFFER_CEILING,
 ) -> int:
     """HAC's buffer capacity for ``level``.
 
@@ -39,8 +40,8 @@ def make_replay_buffers(
     hierarchy: Hierarchy,
     *,
     sizes: list[int] | None = None,
-    episodes_to_store: int = 500,
-    max_size: int = 10_000_000,
+    episodes_to_store: int = D.EPISODES_TO_STORE,
+    max_size: int = D.MAX_BUFFER_SIZE,
     batch_size: int | None = None,
     device: torch.device | str = "cpu",
 ) -> list[TensorDictReplayBuffer]:
@@ -81,3 +82,28 @@ def make_replay_buffer(
         sampler=RandomSampler(),
         batch_size=batch_size,
     )
+
+
+def buffer_state_dict(rb: TensorDictReplayBuffer) -> dict:
+    """The buffer's own state: its filled rows (a TensorDict, not the whole lazy capacity) and its writer.
+
+    Unlike torchrl's ``dumps`` (which pickles the prefetch queue) this holds only
+    tensors and ints, so it can be stored as plain arrays and read back without
+    unpickling. The sampler (uniform, with replacement) has no state of its own: it
+    draws from torch's global RNG.
+    """
+    n = len(rb)
+    data = rb.storage[:n] if n else None
+    return {"data": data, "len": n, "writer": dict(rb._writer.state_dict())}
+
+
+def load_buffer_state_dict(rb: TensorDictReplayBuffer, state: dict) -> None:
+    """Restore what :func:`buffer_state_dict` returned (rows, length, writer cursor)."""
+    n, data = int(state["len"]), state["data"]
+    if n > rb.storage.max_size:
+        raise ValueError(f"load_buffer_state_dict: {n} saved rows exceed the buffer's capacity {rb.storage.max_size}")
+    if n:
+        if data is None or data.batch_size[0] != n:
+            raise ValueError(f"load_buffer_state_dict: expected {n} saved rows, got {None if data is None else data.batch_size}")
+        rb.storage.set(torch.arange(n), data)
+    rb._writer.load_state_dict(state["writer"])  # torchrl exposes the writer only as ``_writer``
