@@ -35,8 +35,8 @@ import time
 import tomllib
 from typing import Callable, Iterable, Sequence
 
-__all__ = ["DONE", "Trial", "Board", "build_parser", "parse", "plan", "state", "latest", "run_trial", "run", "write_summary",
-           "main"]
+__all__ = ["DONE", "Trial", "Board", "build_parser", "parse", "plan", "state", "latest", "run_trial", "start_ray", "run",
+           "write_summary", "main"]
 
 DONE = "DONE"
 #: Flags each trial gets from the sweep; a grid's or the command line's flags may not set them.
@@ -294,6 +294,25 @@ class _Display:
         self.bar.close()
 
 
+def start_ray(address: str | None = None, num_cpus: int | None = None, tries: int = 3) -> None:
+    """``ray.init``: a new local Ray with ``num_cpus`` and no dashboard, or join the cluster at ``address``.
+
+    Ray gives its raylet a fixed 30 s to register; on a loaded machine it may take longer,
+    so a local start that timed out is tried again.
+    """
+    import ray
+
+    kwargs = dict(address=address) if address else dict(address="local", num_cpus=num_cpus, include_dashboard=False)
+    for attempt in range(tries):
+        try:
+            ray.init(**kwargs, log_to_driver=False, logging_level=logging.WARNING)
+            return
+        except Exception as e:  # Ray raises a bare Exception for this
+            if address or "timed out during startup" not in str(e) or attempt == tries - 1:
+                raise
+            ray.shutdown()
+
+
 def run(trials: Sequence[Trial], recipes: str, *, address: str | None = None, num_cpus: int | None = None,
         cpus_per_trial: float = 1.0, live: bool | None = None, poll: float = 1.0) -> tuple[dict[str, dict], bool]:
     """Run the unfinished trials on Ray; returns each trial's result by name and whether Ctrl-C stopped it.
@@ -310,8 +329,7 @@ def run(trials: Sequence[Trial], recipes: str, *, address: str | None = None, nu
 
     started = not ray.is_initialized()
     if started:
-        kwargs = dict(address=address) if address else dict(address="local", num_cpus=num_cpus, include_dashboard=False)
-        ray.init(**kwargs, log_to_driver=False, logging_level=logging.WARNING)
+        start_ray(address=address, num_cpus=num_cpus)
     live = sys.stderr.isatty() if live is None else live
     display = _Display(len(todo), len(results), live)
     interrupted = False

@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import glob
 import json
-import logging
 import os
 import signal
 import subprocess
@@ -14,7 +13,7 @@ import time
 import pandas as pd
 import pytest
 
-from hacx_torchrl.sweep import DONE, Trial, latest, main, parse, state
+from hacx_torchrl.sweep import DONE, Trial, latest, main, parse, start_ray, state
 
 ROOT = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 # a few episodes of a 2-level point reacher: seconds per trial
@@ -43,7 +42,7 @@ def ray_session():
     """One local Ray for the module (its start takes seconds); the sweep uses it and leaves it running."""
     import ray
 
-    ray.init(address="local", num_cpus=2, include_dashboard=False, log_to_driver=False, logging_level=logging.WARNING)
+    start_ray(num_cpus=2)
     yield
     ray.shutdown()
 
