@@ -40,6 +40,8 @@ MAP_RESOLUTION = 1.0  # this project: visitation-map cell size (goal-space units
 
 # ----- the RND curriculum -----
 RND_PHASE = 20  # this project: episodes per phase in the recipes (the paper gives no number)
+RND_EPSILON = 0.5  # this project: novelty threshold, in units of the target codes' spread (RNDCurriculum)
+RND_UPDATE_STEPS = 500  # this project: Adam steps of the end-of-phase "large update" (the paper gives no size)
 
 # ----- per domain and per walker (the recipes) -----
 # Training episodes, HAC pre-training episodes and RND phase length per domain. HAC's four

@@ -161,7 +161,8 @@ def build_run(config: RunConfig, run_dir: str, *, progress: bool = True, device:
     rnd = None
     if hierarchy.config.explores:
         eg = env.hierarchy_spec.end_goal
-        rnd = RNDCurriculum(input_low=eg.low, input_high=eg.high, phase_episodes=config.rnd_phase, seed=config.seed)
+        rnd = RNDCurriculum(input_low=eg.low, input_high=eg.high, phase_episodes=config.rnd_phase,
+                            update_steps=config.rnd_update_steps, epsilon=config.rnd_epsilon, seed=config.seed)
     cfg = TrainerConfig(
         episodes=config.episodes, max_steps=config.steps, pretrain_episodes=config.pretrain, updates=config.updates,
         batch_size=config.batch_size, eval_every=config.eval_every, test_episodes=config.test_episodes,

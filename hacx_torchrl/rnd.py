@@ -18,6 +18,8 @@ from torchrl.data.tensor_specs import Composite, TensorSpec, Unbounded
 from torchrl.envs.transforms import Transform
 from torchrl.modules import MLP
 
+from hacx_torchrl import defaults as D
+
 __all__ = ["RNDCurriculum"]
 
 # Uniform points drawn over the bounds at init to measure the target code spread.
@@ -187,9 +189,9 @@ class RNDCurriculum(Transform):
         hidden: Sequence[int] = (128, 128),
         fourier_features: int = 64,
         fourier_scale: float = 3.0,
-        epsilon: float = 0.5,
+        epsilon: float = D.RND_EPSILON,
         phase_episodes: int = 10,
-        update_steps: int = 500,
+        update_steps: int = D.RND_UPDATE_STEPS,
         batch_size: int = 256,
         lr: float = 1e-3,
         visited_capacity: int = 100_000,

@@ -97,6 +97,9 @@ class RunConfig:
                                      kind="text")
     rnd_phase: int | None = _field(None, f"HACx/rnd: episodes per RND curriculum phase (default: the domain's, "
                                          f"{D.RND_PHASE} for every domain)", low=1)
+    rnd_update_steps: int = _field(D.RND_UPDATE_STEPS, "HACx/rnd: Adam steps of the RND predictor's end-of-phase "
+                                   "update (fewer leave rarely visited states new)", low=1)
+    rnd_epsilon: float = _field(D.RND_EPSILON, "HACx/rnd: novelty threshold (units of the target codes' spread)")
     checkpoint_every: int = _field(D.CHECKPOINT_EVERY, "training episodes between checkpoints (0: only at the end)",
                                    low=0)
 
@@ -109,6 +112,8 @@ class RunConfig:
             raise ConfigError("point_speed", f"is for --walker point only, got --walker {self.walker}")
         if self.point_speed is not None and not (math.isfinite(self.point_speed) and self.point_speed > 0):
             raise ConfigError("point_speed", f"must be a number of metres > 0, got {self.point_speed}")
+        if not (math.isfinite(self.rnd_epsilon) and self.rnd_epsilon > 0):
+            raise ConfigError("rnd_epsilon", f"must be a number > 0 (finite), got {self.rnd_epsilon}")
         if (self.layout_grid is None) != (self.task != "maze"):
             raise ConfigError("layout", f"a grid is needed for the maze task and only there (task {self.task})")
         if self.rooms is not None and self.task != "four_rooms":
@@ -145,7 +150,7 @@ class RunConfig:
             if isinstance(x, bool) or not isinstance(x, (int, float) if kind is float else int):
                 raise ConfigError(name, f"must be {'an int' if kind is int else 'a number'}, got {x!r}")
         if low is None and high is None:
-            return  # checked with the other fields (noise: per level; point_speed: > 0)
+            return  # checked with the other fields (noise: per level; point_speed, rnd_epsilon: > 0)
         if any(not math.isfinite(x) or (low is not None and x < low) or (high is not None and x > high) for x in values):
             got = list(v) if meta.get("nargs") else v
             bounds = f">= {_fmt(low)}" if high is None else f"in [{_fmt(low)}, {_fmt(high)}]"

@@ -34,7 +34,8 @@ def _exits_2(fn, capsys) -> str:
 TRAINING_CASES = [
     *[([flag, "nan"], f"argument {flag}: invalid int value") for flag in (
         "--levels", "--horizon", "--episodes", "--steps", "--eval-every", "--test-episodes", "--batch-size",
-        "--updates", "--pretrain", "--rnd-phase", "--checkpoint-every", "--seed")],
+        "--updates", "--pretrain", "--rnd-phase", "--rnd-update-steps", "--checkpoint-every", "--seed")],
+    *[([f"--rnd-epsilon={v}"], "--rnd-epsilon must be a number > 0 (finite)") for v in ("nan", "inf", "-inf", "0", "-1")],
     # "--flag=-inf": argparse reads a separate "-inf" as an option
     *[([f"--tau={v}"], "--tau must be in [0, 1] (a finite number)") for v in ("nan", "inf", "-inf", "1.5")],
     *[([f"--random-action-prob={v}"], "--random-action-prob must be in [0, 1]") for v in ("nan", "inf", "-0.1")],
@@ -51,6 +52,7 @@ TRAINING_CASES = [
     (["--updates", "0"], "--updates must be >= 1"),
     (["--pretrain", "-1"], "--pretrain must be >= 0"),
     (["--rnd-phase", "0"], "--rnd-phase must be >= 1"),
+    (["--rnd-update-steps", "0"], "--rnd-update-steps must be >= 1"),
     (["--checkpoint-every", "-1"], "--checkpoint-every must be >= 0"),
     (["--seed", "-1"], "--seed must be in [0, 4294967295], got -1"),
     (["--seed", str(2**32)], "--seed must be in [0, 4294967295]"),
