@@ -200,6 +200,17 @@ def test_probe_level0_runs_and_rejects_bad_input(tmp_path):
     assert bad.returncode == 2 and "--velocity-std >= 0" in bad.stderr
 
 
+def test_rnd_frontier_measures_core_and_fringe_and_rejects_bad_input():
+    out = run("rnd_frontier.py", "--phases", "1", "--points", "4000", "--update-steps", "300", "2", "--every", "1")
+    assert out.returncode == 0, out.stderr[-2000:]
+    rows = [line.split() for line in out.stdout.splitlines()[1:]]
+    fitted, untouched = ({"steps": int(r[0]), "core": float(r[4]), "fringe": float(r[5])} for r in rows)
+    assert fitted["steps"] == 300 and fitted["core"] < 0.1  # a full update makes the well-visited core known
+    assert untouched["core"] == untouched["fringe"] == 1.0  # 2 Adam steps leave everything new, as at init
+    bad = run("rnd_frontier.py", "--epsilon", "0")
+    assert bad.returncode == 2 and "--epsilon" in bad.stderr.splitlines()[-1]
+
+
 def test_hac_reference_policy_loads_levys_layout_and_folds_the_goal_z(tmp_path):
     """Random weights in LEVY's checkpoint naming: our actor must compute HAC's forward pass."""
     import importlib.util
