@@ -15,17 +15,6 @@ from hacx_torchrl.checkpoint import MANIFEST, CheckpointError, latest_checkpoint
 from test_trainer import make_trainer
 
 
-def folder_digest(root) -> dict:
-    """Every file's path -> SHA-256 (plus each folder's listing): what "unchanged" means."""
-    out = {}
-    for d, dirs, files in os.walk(root):
-        out[os.path.relpath(d, root) + "/"] = sorted(dirs + files)
-        for f in files:
-            with open(os.path.join(d, f), "rb") as fh:
-                out[os.path.relpath(os.path.join(d, f), root)] = hashlib.sha256(fh.read()).hexdigest()
-    return out
-
-
 @pytest.fixture(scope="module")
 def saved_run(tmp_path_factory):
     """A finished 6-episode HACx run with checkpoints at 3 (checkpoint.prev) and 6 (checkpoint)."""
@@ -50,7 +39,7 @@ def test_layout_has_no_pickle_and_a_complete_manifest(saved_run):
     np.testing.assert_array_equal(obs, trainer.buffers[0].storage[: len(trainer.buffers[0])]["observation"].numpy())
 
 
-def test_loading_writes_nothing(saved_run):
+def test_loading_writes_nothing(folder_digest, saved_run):
     (saved_run / "log.csv").write_text((saved_run / "log.csv").read_text() + "3,train,,,,,,,,,,\n")  # a stale row
     before = folder_digest(saved_run)
     trainer = make_trainer(saved_run, "hacx")

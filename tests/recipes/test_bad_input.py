@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import hashlib
 import json
 import os
 import runpy
@@ -73,16 +72,6 @@ def test_bad_flags(tmp_path, capsys, argv, message):
     assert not (tmp_path / "run").exists()
 
 
-def _digest(root) -> dict:
-    out = {}
-    for d, dirs, files in os.walk(root):
-        out[os.path.relpath(d, root) + "/"] = sorted(dirs + files)
-        for f in files:
-            with open(os.path.join(d, f), "rb") as fh:
-                out[os.path.relpath(os.path.join(d, f), root)] = hashlib.sha256(fh.read()).hexdigest()
-    return out
-
-
 @pytest.fixture(scope="module")
 def finished_run(tmp_path_factory):
     from hacx_torchrl.experiment import main
@@ -125,7 +114,7 @@ RESUME_CASES = [
 
 
 @pytest.mark.parametrize("what, message", RESUME_CASES, ids=[c for c, _ in RESUME_CASES])
-def test_corrupt_run_folders_on_resume(finished_run, tmp_path, capsys, what, message):
+def test_corrupt_run_folders_on_resume(folder_digest, finished_run, tmp_path, capsys, what, message):
     import shutil
 
     from hacx_torchrl.experiment import main
@@ -133,11 +122,11 @@ def test_corrupt_run_folders_on_resume(finished_run, tmp_path, capsys, what, mes
     run = tmp_path / "run"
     shutil.copytree(finished_run, run)
     _corrupt(run, what)
-    before = _digest(run)
+    before = folder_digest(run)
     argv = [*TINY, "--method", "hac", "--episodes", "4", "--checkpoint-every", "1", "--out", str(run), "--resume"]
     line = _exits_2(lambda: main("reacher", argv), capsys)
     assert message in line, line
-    assert _digest(run) == before
+    assert folder_digest(run) == before
 
 
 def test_wrong_kind_of_out(tmp_path, capsys):
@@ -171,13 +160,13 @@ INSPECT_CASES = [
 
 
 @pytest.mark.parametrize("argv, message", INSPECT_CASES, ids=[" ".join(a[:1] + a[2:]) for a, _ in INSPECT_CASES])
-def test_bad_inspection_input(finished_run, tmp_path, monkeypatch, capsys, argv, message):
+def test_bad_inspection_input(folder_digest, finished_run, tmp_path, monkeypatch, capsys, argv, message):
     (tmp_path / "empty").mkdir()
     names = {"run": str(finished_run), "tmp": str(tmp_path), "empty": str(tmp_path / "empty")}
-    before = _digest(finished_run)
+    before = folder_digest(finished_run)
     line = _exits_2(lambda: _script(monkeypatch, *[a.format(**names) for a in argv]), capsys)
     assert message in line, line
-    assert _digest(finished_run) == before and not list(tmp_path.glob("x.*"))
+    assert folder_digest(finished_run) == before and not list(tmp_path.glob("x.*"))
 
 
 def test_component_configs_validate_on_construction():

@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import glob
-import hashlib
 import os
 import random
 import runpy
@@ -96,16 +95,6 @@ def test_killed_at_random_points_and_resumed_the_log_is_an_uninterrupted_runs(tm
     assert sorted(os.listdir(out)) == sorted(os.listdir(ref))  # no temporary folders left
 
 
-def _digest(root) -> dict:
-    out = {}
-    for d, dirs, files in os.walk(root):
-        out[os.path.relpath(d, root) + "/"] = sorted(dirs + files)
-        for f in files:
-            with open(os.path.join(d, f), "rb") as fh:
-                out[os.path.relpath(os.path.join(d, f), root)] = hashlib.sha256(fh.read()).hexdigest()
-    return out
-
-
 def _gl_works() -> bool:
     try:
         from dm_control import mujoco
@@ -123,14 +112,14 @@ def _recipe(monkeypatch, capsys, *argv):
     return capsys.readouterr().out
 
 
-def test_inspecting_a_run_writes_nothing_into_it(tmp_path, monkeypatch, capsys):
+def test_inspecting_a_run_writes_nothing_into_it(folder_digest, tmp_path, monkeypatch, capsys):
     from hacx_torchrl.experiment import main, rebuild_run
 
     run = tmp_path / "run"
     main("reacher", [*ARGS, "--episodes", "4", "--out", str(run)])
     with open(run / "log.csv", "a") as f:  # a row logged after the last checkpoint, as in a run still training
         f.write("4,train,123\n")
-    before = _digest(run)
+    before = folder_digest(run)
     diag = _recipe(monkeypatch, capsys, "diagnose.py", str(run), "--samples", "64", "--trials", "1", "--distances", "1")
     assert "episode 4" in diag
     _recipe(monkeypatch, capsys, "plot.py", str(run), "--out", str(tmp_path / "fig.png"))
@@ -140,4 +129,4 @@ def test_inspecting_a_run_writes_nothing_into_it(tmp_path, monkeypatch, capsys):
         assert (tmp_path / "ep.gif").stat().st_size > 0
     trainer = rebuild_run(str(run))
     assert trainer.load_checkpoint() and trainer.episode == 4
-    assert _digest(run) == before
+    assert folder_digest(run) == before
