@@ -33,6 +33,7 @@ import numpy as np
 import torch
 from tensordict import TensorDict
 
+from hacx_torchrl.goal_env import legacy_rng_state, plain_legacy_rng_state
 from hacx_torchrl.replay import buffer_state_dict, load_buffer_state_dict
 
 if TYPE_CHECKING:
@@ -122,11 +123,9 @@ def _save_buffer(rb, folder: str) -> dict:
 
 
 def _global_rng_state() -> dict:
-    name, keys, pos, has_gauss, cached = np.random.get_state()
     return {
         "torch": torch.get_rng_state(),
-        # numpy's legacy state with its key array as a tensor (weights_only-safe)
-        "numpy": [name, torch.from_numpy(keys.astype(np.int64)), int(pos), int(has_gauss), float(cached)],
+        "numpy": plain_legacy_rng_state(np.random.get_state()),
         "python": random.getstate(),
     }
 
@@ -244,8 +243,7 @@ def _load_buffer(folder: str, meta: dict) -> dict:
 
 def _set_global_rng_state(rng: dict) -> None:
     torch.set_rng_state(rng["torch"])
-    name, keys, pos, has_gauss, cached = rng["numpy"]
-    np.random.set_state((name, keys.numpy().astype(np.uint32), pos, has_gauss, cached))
+    np.random.set_state(legacy_rng_state(rng["numpy"]))
     random.setstate(rng["python"])
 
 

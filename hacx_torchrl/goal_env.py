@@ -13,6 +13,18 @@ from torchrl.envs import EnvBase
 
 from hacx_envs.goal_spec import HierarchySpec
 
+
+def plain_legacy_rng_state(state: tuple) -> list:
+    """numpy's legacy ``RandomState`` state with its key array as a tensor: loadable with ``weights_only=True``."""
+    name, keys, pos, has_gauss, cached = state
+    return [name, torch.from_numpy(keys.astype(np.int64)), int(pos), int(has_gauss), float(cached)]
+
+
+def legacy_rng_state(plain: list) -> tuple:
+    """The ``RandomState.set_state`` tuple of what :func:`plain_legacy_rng_state` returned."""
+    name, keys, pos, has_gauss, cached = plain
+    return (name, keys.numpy().astype(np.uint32), pos, has_gauss, cached)
+
 __all__ = ["GoalEnv"]
 
 
@@ -205,9 +217,7 @@ class GoalEnv(EnvBase):
         state = {"goal_rng": self._rng.bit_generator.state, "gym_seed": self._gym_seed, "task_random": None}
         task_random = getattr(getattr(self.base_env, "task", None), "random", None)
         if task_random is not None:
-            name, keys, pos, has_gauss, cached = task_random.get_state()
-            # numpy's legacy state with its key array as a tensor: loadable with weights_only=True
-            state["task_random"] = [name, torch.from_numpy(keys.astype(np.int64)), int(pos), int(has_gauss), float(cached)]
+            state["task_random"] = plain_legacy_rng_state(task_random.get_state())
         return state
 
     def set_extra_state(self, state: dict) -> None:
@@ -217,8 +227,7 @@ class GoalEnv(EnvBase):
         if (state["task_random"] is None) != (task_random is None):
             raise ValueError("GoalEnv.load_state_dict: the saved state and this env disagree on having a task RNG")
         if task_random is not None:
-            name, keys, pos, has_gauss, cached = state["task_random"]
-            task_random.set_state((name, keys.numpy().astype(np.uint32), pos, has_gauss, cached))
+            task_random.set_state(legacy_rng_state(state["task_random"]))
 
     def _set_seed(self, seed: int | None) -> None:
         self._rng = np.random.default_rng(seed)

@@ -23,7 +23,7 @@ from hacx_torchrl.collector import HierarchicalCollector, level_key, split_batch
 from hacx_torchrl.csv_logger import CSVLogger
 from hacx_torchrl.curiosity import CuriosityReward
 from hacx_torchrl.goal_env import GoalEnv
-from hacx_torchrl.hierarchy import Hierarchy
+from hacx_torchrl.hierarchy import Hierarchy, _is_int, _is_real
 from hacx_torchrl.loss import HACLoss
 from hacx_torchrl.replay import make_replay_buffer, make_replay_buffers
 from hacx_torchrl.rnd import RNDCurriculum
@@ -99,17 +99,13 @@ class TrainerConfig:
             bad("max_steps", "an int >= 0 or None")
         for name in ("lr", "map_resolution"):
             v = getattr(self, name)
-            if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v) or v <= 0:
+            if not _is_real(v) or not math.isfinite(v) or v <= 0:
                 bad(name, "a finite number > 0")
         try:
             torch.device(self.device)
         except (RuntimeError, TypeError):
             bad("device", "a torch device such as 'cpu' or 'cuda'")
         return self
-
-
-def _is_int(v) -> bool:
-    return isinstance(v, int) and not isinstance(v, bool)
 
 
 def exploration_batch(batch: TensorDictBase, rnd: RNDCurriculum) -> TensorDictBase:
