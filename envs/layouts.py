@@ -368,6 +368,27 @@ def shortest_path(
     return np.array([grid.center(*c) for c in reversed(path)])
 
 
+def path_distances(grid: OccupancyGrid, start: np.ndarray) -> np.ndarray:
+    """Shortest 4-connected path length (m) over free cells from ``start``'s cell to every
+    cell's centre, ``[ny, nx]``; ``inf`` where blocked or unreachable. In a maze this is how
+    far a point is along the corridor, which the straight-line distance is not."""
+    free = grid.free
+    ny, nx = free.shape
+    s = grid.index(start)
+    dist = np.full(free.shape, np.inf)
+    if not free[s]:
+        raise ValueError(f"path_distances: start cell {s} is not free")
+    dist[s] = 0.0
+    queue = collections.deque([s])
+    while queue:
+        iy, ix = queue.popleft()
+        for v in ((iy + 1, ix), (iy - 1, ix), (iy, ix + 1), (iy, ix - 1)):
+            if 0 <= v[0] < ny and 0 <= v[1] < nx and free[v] and dist[v] == np.inf:
+                dist[v] = dist[iy, ix] + grid.cell
+                queue.append(v)
+    return dist
+
+
 def path_length(path: np.ndarray) -> float:
     return float(np.sum(np.linalg.norm(np.diff(path, axis=0), axis=-1)))
 

@@ -199,6 +199,7 @@ class HierarchicalCollector(Collector):
         self.agent, self.goal_env = agent, env
         self._rng = np.random.default_rng()
         self._episode = 0
+        self._eval_goals, self._eval_count = None, 0  # evaluate(goals=): the chosen end goals, in turn
         #: optional ``fn(collector)`` called after every primitive action (rendering, debugging)
         self.on_step = None
         self._setup_levels()
@@ -239,11 +240,24 @@ class HierarchicalCollector(Collector):
         """Run whole episodes until at least ``frames_per_batch`` primitive actions."""
         return self._collect(self.frames_per_batch, test=self.test_mode)
 
-    def evaluate(self, num_episodes: int) -> TensorDictBase:
-        """Run ``num_episodes`` greedy test episodes; return their ``"episodes"`` stats."""
+    def evaluate(self, num_episodes: int, *, goals: np.ndarray | None = None) -> TensorDictBase:
+        """Run ``num_episodes`` greedy test episodes; return their ``"episodes"`` stats.
+
+        ``goals`` (``[n, end_goal_dim]``): end goals to test instead of the task's draws,
+        episode ``j`` on ``goals[j % n]`` (e.g. how far along a maze the goal-conditioned
+        hierarchy can go; the environment must support ``GoalEnv.reset_numpy(goal=)``).
+        """
         if num_episodes < 1:
             raise ValueError(f"evaluate: num_episodes must be >= 1, got {num_episodes}")
-        return self._collect(0, test=True, num_episodes=num_episodes)["episodes"]
+        if goals is not None:
+            goals = np.asarray(goals, dtype=np.float64)
+            if goals.ndim != 2 or not len(goals):
+                raise ValueError(f"evaluate: goals must be a non-empty [n, goal_dim] array, got shape {goals.shape}")
+        self._eval_goals, self._eval_count = goals, 0
+        try:
+            return self._collect(0, test=True, num_episodes=num_episodes)["episodes"]
+        finally:
+            self._eval_goals = None
 
     def set_seed(self, seed: int, static_seed: bool = False) -> int:
         out = super().set_seed(seed, static_seed=static_seed)
@@ -321,7 +335,9 @@ class HierarchicalCollector(Collector):
 
     def _run_episode(self, test: bool) -> tuple[dict, tuple[np.ndarray, np.ndarray]]:
         k = self.k
-        state, end_goal = self.goal_env.reset_numpy()
+        goals = self._eval_goals if test else None
+        state, end_goal = self.goal_env.reset_numpy(None if goals is None else goals[self._eval_count % len(goals)])
+        self._eval_count += goals is not None
         self._end_goal = np.asarray(end_goal, dtype=np.float64)  # the top level's goal
         self._subgoals = np.full((k - 1, self.agent.task_spec.subgoal.dim), np.inf)  # levels < top: row i is level i's
         self._status = [False] * k

@@ -16,13 +16,14 @@ import numpy as np
 import torch
 from tensordict import TensorDictBase
 
+from hacx_envs import layouts
 from hacx_envs.goal_spec import GoalSpace
 from hacx_torchrl.goal_env import GoalEnv
 from hacx_torchrl.hierarchy import Hierarchy
 from hacx_torchrl.transition import TransitionType
 
 __all__ = ["level_goal_space", "hindsight_goal_stats", "actor_saturation", "q_action_spread", "greedy_reach",
-           "walking_speed"]
+           "walking_speed", "path_reach"]
 
 
 def _check_index(agent: Hierarchy, index: int) -> None:
@@ -229,4 +230,43 @@ def walking_speed(env: GoalEnv, agent: Hierarchy, directions: int = 8, *, action
         off = project(state)[:2] - origin - along[-1] * heading
         results.append(dict(heading=float(np.degrees(angle)), speed=float((along[-1] - along[warmup]) / (actions - warmup)),
                             lateral=float(np.linalg.norm(off))))
+    return results
+
+
+def path_reach(collector, layout: layouts.Layout, distances: Sequence[float], *, goals: int = 3,
+               tolerance: float = 1.0, allowed: Callable[[np.ndarray], np.ndarray] | None = None,
+               cell: float = 0.5, seed: int = 0) -> list[dict[str, float]]:
+    """How far along a maze the greedy goal-conditioned hierarchy gets: one test episode per end goal.
+
+    For each distance ``d`` (metres of shortest free path from the start region's centre,
+    i.e. along the corridor, not the straight line), up to ``goals`` free cell centres whose
+    path distance is within ``tolerance`` of ``d`` are drawn (``allowed(points) -> bool``
+    keeps only some, e.g. the cells a run visited), and a greedy test episode of
+    ``collector`` (a :class:`~hacx_torchrl.HierarchicalCollector` whose env is the layout's
+    task) runs towards each as its end goal.
+
+    Returns:
+        one dict per distance: ``distance``, ``goals`` (how many were drawn; 0 if no cell
+        qualifies), ``success`` (share of episodes reaching their goal) and
+        ``closest_distance`` (mean of the episodes' closest straight-line distance, m).
+    """
+    if goals < 1 or not tolerance > 0:
+        raise ValueError(f"path_reach: need goals >= 1 and tolerance > 0, got {goals} and {tolerance}")
+    grid = layouts.occupancy_grid(layout, cell=cell)
+    dist = layouts.path_distances(grid, (layout.start.low + layout.start.high) / 2)
+    iy, ix = np.nonzero(np.isfinite(dist))
+    centres = np.array([grid.center(a, b) for a, b in zip(iy, ix)])
+    along = dist[iy, ix]
+    ok = np.ones(len(along), bool) if allowed is None else np.asarray(allowed(centres), bool)
+    rng = np.random.default_rng(seed)
+    results = []
+    for d in distances:
+        cand = np.nonzero(ok & (np.abs(along - d) <= tolerance))[0]
+        row = {"distance": float(d), "goals": 0, "success": float("nan"), "closest_distance": float("nan")}
+        if len(cand):
+            pick = centres[rng.choice(cand, min(goals, len(cand)), replace=False)]
+            ep = collector.evaluate(len(pick), goals=pick)
+            row.update(goals=len(pick), success=float(ep["success"].float().mean()),
+                       closest_distance=float(ep["closest_distance"].mean()))
+        results.append(row)
     return results

@@ -98,10 +98,25 @@ class GoalEnv(EnvBase):
         self._make_specs()
 
     # ----- numpy fast path (used by HierarchicalCollector) -----
-    def reset_numpy(self) -> tuple[np.ndarray, np.ndarray]:
-        """Reset; return ``(state, end_goal)`` as float64 arrays."""
+    def reset_numpy(self, goal: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+        """Reset; return ``(state, end_goal)`` as float64 arrays.
+
+        ``goal`` replaces the drawn end goal (evaluation on chosen goals); it needs a
+        dm_control task with ``set_goal(physics, goal)`` (every ``hacx_envs`` navigation task).
+        """
+        if goal is not None:
+            set_goal = getattr(getattr(self.base_env, "task", None), "set_goal", None)
+            if not self._is_dm or set_goal is None:
+                raise ValueError("GoalEnv.reset_numpy: goal= needs a dm_control task with set_goal(physics, goal)")
+            goal = np.asarray(goal, dtype=np.float64)
+            if goal.shape != (self.hierarchy_spec.end_goal.dim,):
+                raise ValueError(f"GoalEnv.reset_numpy: goal must have shape ({self.hierarchy_spec.end_goal.dim},), "
+                                 f"got {goal.shape}")
         if self._is_dm:
             raw = self.base_env.reset().observation
+            if goal is not None:
+                set_goal(self.base_env.physics, goal)
+                raw = {**raw, "goal": goal.copy()}
         else:
             kw = {} if self._gym_seed is None else {"seed": self._gym_seed}
             self._gym_seed = None

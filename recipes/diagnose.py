@@ -3,10 +3,12 @@
 For every level, on a sample of its replay buffer: the share of hindsight-goal rows
 that reach their goal and that already meet it at the start state, the actor's share
 of actions at a bound, and how much Q varies over random actions. Then the greedy
-bottom level's progress towards subgoals placed around the start.
+bottom level's progress towards subgoals placed around the start, and (``--path-distances``)
+how far along the maze the greedy hierarchy reaches goals the run visited.
 
 Example:
     python recipes/diagnose.py runs/results/ant_four_rooms/hac/seed_0 --distances 1 2 3
+    python recipes/diagnose.py runs/results/slow_point_spiral_maze/hacx/seed_0 --path-distances 10 25 50 100
 """
 
 import argparse
@@ -14,7 +16,7 @@ import logging
 
 import torch
 
-from hacx_torchrl.diagnostics import actor_saturation, greedy_reach, hindsight_goal_stats, q_action_spread
+from hacx_torchrl.diagnostics import actor_saturation, greedy_reach, hindsight_goal_stats, path_reach, q_action_spread
 from hacx_torchrl.experiment import open_run
 
 if __name__ == "__main__":
@@ -24,9 +26,14 @@ if __name__ == "__main__":
     p.add_argument("--distances", type=float, nargs="+", default=[1.0, 2.0, 3.0],
                    help="greedy-reach subgoal distances in metres, 4 directions each (default: 1 2 3)")
     p.add_argument("--trials", type=int, default=5, help="resets per greedy-reach subgoal (default: 5)")
+    p.add_argument("--path-distances", type=float, nargs="+", default=[],
+                   help="test the greedy hierarchy on visited goals this many metres of path from the start")
+    p.add_argument("--goals", type=int, default=3, help="goals per --path-distances entry (default: 3)")
     args = p.parse_args()
-    if args.samples < 1 or args.trials < 1:
-        p.error(f"--samples and --trials must be >= 1, got {args.samples} and {args.trials}")
+    if args.samples < 1 or args.trials < 1 or args.goals < 1:
+        p.error(f"--samples, --trials and --goals must be >= 1, got {args.samples}, {args.trials} and {args.goals}")
+    if not all(0 <= d < float("inf") for d in args.path_distances):
+        p.error(f"--path-distances must be finite numbers >= 0, got {args.path_distances}")
     if not all(0 < d < float("inf") for d in args.distances):
         p.error(f"--distances must be finite numbers > 0, got {args.distances}")
     torch.set_num_threads(1)
@@ -34,6 +41,9 @@ if __name__ == "__main__":
     torch.manual_seed(0)
     trainer = open_run(p, args.run)  # reads only: the run may still be training
     agent = trainer.agent
+    layout = getattr(getattr(trainer.env.base_env, "task", None), "layout", None)
+    if args.path_distances and layout is None:
+        p.error("--path-distances: the run's task has no layout (a hacx_envs navigation task)")
     print(f"{args.run}: episode {trainer.episode}")
     print("level  rows      HG share  HG reached  HG met at start  actor at bound  Q mean  Q std over actions")
     for i, rb in enumerate(trainer.buffers):
@@ -52,3 +62,15 @@ if __name__ == "__main__":
         progress = sum(r["progress"] for r in res) / len(res)
         reached = sum(r["reached"] for r in res) / len(res)
         print(f"  d = {d:g} m: progress {progress:.2f} m, reached {reached:.2f}")
+    if args.path_distances:
+        print("greedy hierarchy (test mode) towards visited goals at a path distance d from the start:")
+
+        def visited(points):
+            return trainer.visits[trainer.map_cells(points)] > 0
+
+        for r in path_reach(trainer.collector, layout, args.path_distances, goals=args.goals, allowed=visited):
+            if r["goals"]:
+                print(f"  d = {r['distance']:g} m: success {r['success']:.2f}, closest {r['closest_distance']:.1f} m "
+                      f"({r['goals']} goals)")
+            else:
+                print(f"  d = {r['distance']:g} m: no visited goal there")

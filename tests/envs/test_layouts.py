@@ -112,6 +112,21 @@ def test_occupancy_grid_indexing():
         layouts.shortest_path(blocked, [0.5, 0.5], [3.5, 3.5])
 
 
+def test_path_distances_follow_free_cells_around_walls():
+    # 3 x 3 grid of 1 m cells, the middle column blocked except its top cell:
+    #   row 2:  .  .  .
+    #   row 1:  .  #  .
+    #   row 0:  S  #  .     S = start (0.5, 0.5)
+    free = np.ones((3, 3), bool)
+    free[0, 1] = free[1, 1] = False
+    grid = layouts.OccupancyGrid(free, np.zeros(2), 1.0)
+    d = layouts.path_distances(grid, [0.5, 0.5])
+    expected = np.array([[0, np.inf, 6], [1, np.inf, 5], [2, 3, 4]], dtype=float)
+    assert np.array_equal(d, expected)  # (0, 2) is 2 m away in a straight line, 6 m along the path
+    with pytest.raises(ValueError, match="not free"):
+        layouts.path_distances(grid, [1.5, 0.5])
+
+
 def test_random_rooms_draw_every_ordered_room_pair_and_never_one_room():
     layout = layouts.four_rooms(rooms="random")
     random = np.random.RandomState(0)

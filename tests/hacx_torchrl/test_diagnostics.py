@@ -9,8 +9,9 @@ from tensordict import TensorDict
 
 import hacx_envs
 from hacx_torchrl import GoalEnv, Hierarchy, HierarchyConfig, TransitionType, level_key, preset
-from hacx_torchrl.diagnostics import (actor_saturation, greedy_reach, hindsight_goal_stats, q_action_spread,
-                                      walking_speed)
+from hacx_torchrl import HierarchicalCollector
+from hacx_torchrl.diagnostics import (actor_saturation, greedy_reach, hindsight_goal_stats, path_reach,
+                                      q_action_spread, walking_speed)
 from test_collector import make
 from toy import line_spec
 
@@ -121,3 +122,33 @@ def test_walking_speed_of_a_point_pushed_along_x(speed):
         walking_speed(env, agent, actions=5, warmup=5)
     with pytest.raises(ValueError, match="fewer than actions=5000"):
         walking_speed(env, agent, actions=5000)
+
+
+def test_path_reach_tests_goals_along_the_path_and_evaluate_cycles_them():
+    env = GoalEnv(hacx_envs.load("point", "four_rooms", task_kwargs={"random": 0}))
+    agent = Hierarchy(preset("hac", levels=2, horizon=5), env.hierarchy_spec)
+    for lvl in agent.levels:
+        last = list(lvl.actor.module.net.modules())[-1]
+        with torch.no_grad():
+            last.weight.zero_()
+            last.bias.zero_()  # level 0: zero force, the point stays in the start region
+    col = HierarchicalCollector(env, agent, frames_per_batch=1, max_frames_per_traj=20)
+    seen = []
+    col.on_step = lambda c: seen.append(tuple(c.goal_env.base_env.task.goal)) if c._steps == 1 else None
+    goals = np.array([[-5.0, 0.0], [0.0, -5.0]])
+    ep = col.evaluate(3, goals=goals)
+    assert seen == [(-5.0, 0.0), (0.0, -5.0), (-5.0, 0.0)]  # episode j on goals[j % n]
+    # the start region is [-5.5, -4.5]^2: the closest distance to (-5, 0) is 4.5 to 5.5 m
+    assert 4.5 <= float(ep["closest_distance"][0]) <= 5.5 and not ep["success"].any()
+    layout = env.base_env.task.layout
+    col.evaluate(1)  # without goals=: the task draws its goal again
+    assert len(seen) == 4 and (layout.goal.low <= seen[-1]).all() and (np.array(seen[-1]) <= layout.goal.high).all()
+    near, far = path_reach(col, layout, [3.0, 1000.0], goals=2, tolerance=0.25,
+                                 allowed=lambda p: p[:, 0] < 100)
+    assert near["goals"] == 2 and near["success"] == 0.0
+    # 3 m of 4-connected path from the start's centre: 2.3-3.3 m in a straight line, the start within 0.71 m
+    assert 1.5 <= near["closest_distance"] <= 4.0
+    assert far["goals"] == 0 and np.isnan(far["success"])
+    assert path_reach(col, layout, [3.0], allowed=lambda p: p[:, 0] > 100)[0]["goals"] == 0
+    with pytest.raises(ValueError, match="goals must be"):
+        col.evaluate(1, goals=np.zeros(2))

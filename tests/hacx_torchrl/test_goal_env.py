@@ -86,3 +86,15 @@ def test_state_dict_restores_the_goal_and_start_draws():
     other.load_state_dict(saved)
     assert [tuple(np.concatenate(other.reset_numpy())) for _ in range(3)] == after
     assert len(set(after)) == 3  # the draws differ from reset to reset: the state is what made them equal
+
+
+def test_reset_with_a_chosen_goal_moves_the_task_goal():
+    env = GoalEnv(hacx_envs.load("point", "four_rooms", task_kwargs={"random": 0}))
+    state, goal = env.reset_numpy(goal=np.array([5.0, -5.0]))
+    assert np.array_equal(goal, [5.0, -5.0]) and np.array_equal(env.goal, [5.0, -5.0])
+    assert np.array_equal(env.base_env.task.goal, [5.0, -5.0])
+    assert env.reset_numpy()[1].tolist() != [5.0, -5.0]  # the next plain reset draws again
+    with pytest.raises(ValueError, match=r"shape \(2,\)"):
+        env.reset_numpy(goal=np.zeros(3))
+    with pytest.raises(ValueError, match="set_goal"):
+        GoalEnv(LineEnv(goal=1.0), spec=line_spec()).reset_numpy(goal=np.zeros(1))
