@@ -70,8 +70,13 @@ def worker(method: str, seed: int, learn_threads: int | None) -> None:
         argv += ["--learn-threads", str(learn_threads)]
     parser = experiment.build_parser("four_rooms")
     args = parser.parse_args(argv)
-    experiment._check(parser, args, "four_rooms")
-    trainer = experiment.build_run("four_rooms", args, seed, os.path.join(run_dir, "run"))
+    if hasattr(experiment, "configs_from_args"):  # this code: a resolved RunConfig per seed
+        (config,) = experiment.configs_from_args(parser, args, "four_rooms")
+        trainer = experiment.build_run(config, os.path.join(run_dir, "run"), progress=False,
+                                       learn_threads=args.learn_threads)
+    else:  # 40fdd22: the namespace itself
+        experiment._check(parser, args, "four_rooms")
+        trainer = experiment.build_run("four_rooms", args, seed, os.path.join(run_dir, "run"))
     trainer.evaluate = lambda: {"success": 0.0, "closest_distance": 0.0}  # evaluation excluded
     trainer.save_checkpoint = lambda: None
     filled = [trainer.collector.rollout() for _ in range(2)]
@@ -204,6 +209,7 @@ def main() -> None:
     p.add_argument("--rounds", type=int, default=3)
     p.add_argument("--episodes", type=int, default=8, help="timed training episodes per worker per case and round")
     p.add_argument("--pause", nargs="*", default=[], help="pid files of processes to SIGSTOP while timing")
+    p.add_argument("--results", default=str(RESULTS), help=f"folder for the CSVs (default: {RESULTS})")
     p.add_argument("--worker", choices=list(METHODS), help=argparse.SUPPRESS)
     p.add_argument("--seed", type=int, default=0, help=argparse.SUPPRESS)
     p.add_argument("--learn-threads", type=int, default=None, help=argparse.SUPPRESS)
@@ -216,6 +222,8 @@ def main() -> None:
     if not args.baseline or not os.path.isdir(os.path.join(args.baseline, "hacx_torchrl")):
         p.error(f"--baseline must be a code tree holding hacx_torchrl/, got {args.baseline!r}")
     pause = [int(Path(f).read_text().split()[0]) for f in args.pause]
+    results = Path(args.results)
+    results.mkdir(parents=True, exist_ok=True)
     atexit.register(_signal, pause, signal.SIGCONT)
     t0 = time.time()
     rows, profile = [], {}
@@ -223,7 +231,7 @@ def main() -> None:
         r, s = bench_method(method, args.baseline, args.rounds, args.episodes, pause)
         rows += r
         profile[method] = s
-        write_csv(RESULTS / "train_throughput.csv", rows)  # after each method: a killed run keeps its results
+        write_csv(results / "train_throughput.csv", rows)  # after each method: a killed run keeps its results
     print(f"\n### training episodes per hour, min / median / max over {args.rounds} rounds of {args.episodes} episodes")
     print("| case | baseline 40fdd22 eph | new eph | speedup (same round) |")
     print("|---|---|---|---|")
@@ -238,8 +246,8 @@ def main() -> None:
     print("\n### one run: median seconds per episode")
     for r in prof_rows:
         print(r)
-    write_csv(RESULTS / "train_throughput.csv", rows)
-    write_csv(RESULTS / "train_throughput_profile.csv", prof_rows)
+    write_csv(results / "train_throughput.csv", rows)
+    write_csv(results / "train_throughput_profile.csv", prof_rows)
     print(f"wall time {time.time() - t0:.0f} s")
 
 
