@@ -14,7 +14,7 @@ Per method (3-level HAC, 4-level HACx), rounds alternate the versions' order; in
 - ``two runs``: two workers of the same version (seeds 0 and 1) side by side, started
   together; the per-run rate is the mean of the two workers' rates.
 
-``(learn_threads=1)`` rows repeat the one-run case with the new code's levels' updates in
+``(learn_threads=2)`` rows repeat the one-run case with the new code's levels' updates in
 one thread (the second-core lever switched off). Workers of the same seed train identically
 (the new update path gives the old one's parameters), so every version does the same
 work; the script checks it by comparing the episodes' logged ``closest_distance``.
@@ -79,13 +79,16 @@ def worker(method: str, seed: int, learn_threads: int | None) -> None:
         trainer = experiment.build_run("four_rooms", args, seed, os.path.join(run_dir, "run"))
     trainer.evaluate = lambda: {"success": 0.0, "closest_distance": 0.0}  # evaluation excluded
     trainer.save_checkpoint = lambda: None
-    filled = [trainer.collector.rollout() for _ in range(2)]
     buffers = list(trainer.buffers) + ([trainer.explore_buffer] if trainer.explorer is not None else [])
-    while min(len(rb) for rb in buffers) < BATCH:
-        for batch in filled:
-            trainer.store(batch)
-            if hasattr(trainer, "_end_rnd_episodes"):  # the new code counts RND episodes in learn()
-                trainer._end_rnd_episodes()
+    while trainer.episode < 2 or min(len(rb) for rb in buffers) == 0:  # pi_e's buffer needs an explore episode
+        trainer.store(trainer.collector.rollout())
+        trainer.episode += 1
+        if hasattr(trainer, "_end_rnd_episodes"):  # the new code counts RND episodes in learn()
+            trainer._end_rnd_episodes()
+    for rb in buffers:  # past the batch size: the rows stored so far, again (a 4-level top level has ~2 per episode)
+        rows = rb.storage[: len(rb)].clone()
+        while len(rb) < BATCH:
+            rb.extend(rows)
     warm = 2
     trainer.config.episodes = trainer.episode + warm
     trainer.train()
@@ -152,10 +155,10 @@ def run_together(workers: list[Worker], n: int) -> list[dict]:
 
 
 def bench_method(method: str, baseline: str, rounds: int, episodes: int, pause: list[int]) -> tuple[list, dict]:
-    versions = {"baseline": (baseline, None), "new": (str(ROOT), None), "new1": (str(ROOT), 1)}
-    # new1 only in the one-run case: there the second core is free for the levels' threads
+    versions = {"baseline": (baseline, None), "new": (str(ROOT), 1), "new2": (str(ROOT), 2)}
+    # new2 only in the one-run case: there the second core is free for the levels' threads
     workers = {(v, s): Worker(code, method, s, lt) for v, (code, lt) in versions.items() for s in (0, 1)
-               if s == 0 or v != "new1"}
+               if s == 0 or v != "new2"}
     try:
         for w in workers.values():
             w.read()  # ready
@@ -165,10 +168,10 @@ def bench_method(method: str, baseline: str, rounds: int, episodes: int, pause: 
         for r in range(rounds):
             order = list(versions) if r % 2 == 0 else list(reversed(versions))
             one = {v: run_together([workers[v, 0]], episodes)[0] for v in order}
-            two = {v: run_together([workers[v, 0], workers[v, 1]], episodes) for v in order if v != "new1"}
+            two = {v: run_together([workers[v, 0], workers[v, 1]], episodes) for v in order if v != "new2"}
             for v in versions:
-                # new1 skips the two-run case: its history matches the others' only up to round 0's one run
-                if v != "new1" or r == 0:
+                # new2 skips the two-run case: its history matches the others' only up to round 0's one run
+                if v != "new2" or r == 0:
                     episodes_seen[v] += one[v]["closest"] + (two[v][0]["closest"] if v in two else [])
                 profile[v]["collect"] += one[v]["collect"]
                 profile[v]["learn"] += one[v]["learn"]
@@ -176,7 +179,7 @@ def bench_method(method: str, baseline: str, rounds: int, episodes: int, pause: 
             eph = {v: 3600 * episodes / one[v]["seconds"] for v in versions}
             eph2 = {v: statistics.mean(3600 * episodes / x["seconds"] for x in two[v]) for v in two}
             for case, rate in (("one run", eph), ("two runs, per run", eph2)):
-                for v, label in (("new", ""), ("new1", " (learn_threads=1)")):
+                for v, label in (("new", " (learn_threads=1)"), ("new2", " (learn_threads=2)")):
                     if v in rate:
                         rows.append({"case": f"{method}, {case}{label}", "round": r,
                                      "baseline_eph": round(rate["baseline"]), "new_eph": round(rate[v]),
@@ -185,7 +188,7 @@ def bench_method(method: str, baseline: str, rounds: int, episodes: int, pause: 
                   flush=True)
         _signal(pause, signal.SIGCONT)
         base = episodes_seen["baseline"]
-        same = {v: episodes_seen[v] == base[: len(episodes_seen[v])] for v in ("new", "new1")}
+        same = {v: episodes_seen[v] == base[: len(episodes_seen[v])] for v in ("new", "new2")}
         print(f"{method}: episodes identical to the baseline's (closest_distance per episode): {same}")
         summary = {}
         for v, p in profile.items():

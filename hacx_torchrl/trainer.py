@@ -77,7 +77,7 @@ class TrainerConfig:
     max_buffer_size: int = D.MAX_BUFFER_SIZE
     seed: int = 0
     device: str = "cpu"
-    learn_threads: int = 2
+    learn_threads: int = 1  # 2 threads measured slower on 2 quiet cores (docs/benchmarks.md)
     map_resolution: float = D.MAP_RESOLUTION
     progress: bool = True
 

@@ -51,7 +51,7 @@ def test_train_throughput_workers_run_both_code_trees(tmp_path):
     # this checkout as its own "baseline": the workers' protocol and the CSVs, not a speed
     out = _run("train_throughput.py", "--baseline", ROOT, "--methods", "hac3", "--rounds", "1", "--episodes", "1",
                "--results", str(tmp_path))
-    assert "episodes identical to the baseline's (closest_distance per episode): {'new': True, 'new1': True}" in out.stdout
+    assert "episodes identical to the baseline's (closest_distance per episode): {'new': True, 'new2': True}" in out.stdout
     df = pd.read_csv(tmp_path / "train_throughput.csv")
     assert list(df.columns) == ["case", "round", "baseline_eph", "new_eph", "speedup"] and len(df) == 3
     assert _rows(tmp_path / "train_throughput_profile.csv") == 3  # baseline, new, new1
