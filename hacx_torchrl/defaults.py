@@ -40,6 +40,12 @@ MAP_RESOLUTION = 1.0  # this project: visitation-map cell size (goal-space units
 
 # ----- the RND curriculum -----
 RND_PHASE = 20  # this project: episodes per phase in the recipes (the paper gives no number)
+EXPLORE_CRITICS = ("sigmoid", "linear")
+# pi_e's critic output. sigmoid: HAC's -H * sigmoid(.) for every critic. Once new states are
+# rare, every pi_e target is -H, the sigmoid saturates at the floor and pi_e's actor and critic
+# get no gradient (measured: docs/results.md "pi_e's critic at the floor"). linear: -q_init +
+# MLP(.), targets still clipped to [-H, 0].
+EXPLORE_CRITIC = "sigmoid"
 RND_EPSILON = 0.5  # this project: novelty threshold, in units of the target codes' spread (RNDCurriculum)
 RND_UPDATE_STEPS = 500  # this project: Adam steps of the end-of-phase "large update" (the paper gives no size)
 

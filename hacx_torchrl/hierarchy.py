@@ -40,6 +40,8 @@ class HierarchyConfig:
             that level, trained on the RND reward; only the top level may carry it) or
             ``"curiosity"`` (CHAC: a forward model whose error is an intrinsic reward).
         tau: probability that an episode's top level acts with pi_e (HACx: 0.6).
+        explore_critic: pi_e's critic output, ``"sigmoid"`` (HAC's, the default) or
+            ``"linear"`` (:class:`~hacx_torchrl.level.BoundedCritic`; this project's option).
         hidden: hidden layer sizes of every actor and critic (HAC: 3x64).
         gamma: discount (HAC: 0.98).
         q_bound: critic bound per level; ``None`` means H (HAC). A one-level agent
@@ -56,6 +58,7 @@ class HierarchyConfig:
     num_replay_goals: int = D.NUM_REPLAY_GOALS
     exploration: ExplorationKind | Sequence[ExplorationKind] = "none"
     tau: float = D.TAU
+    explore_critic: str = D.EXPLORE_CRITIC
     hidden: Sequence[int] = D.HIDDEN
     gamma: float = D.GAMMA
     q_bound: float | Sequence[float] | None = None
@@ -86,6 +89,9 @@ class HierarchyConfig:
         kinds = self.per_level("exploration")
         if "rnd" in kinds[:-1]:
             raise ValueError("HierarchyConfig.exploration: 'rnd' (pi_e) is supported on the top level only")
+        if self.explore_critic not in D.EXPLORE_CRITICS:
+            raise ValueError(f"HierarchyConfig.explore_critic: allowed values are {D.EXPLORE_CRITICS}, "
+                             f"got {self.explore_critic!r}")
         for name in ("random_action_prob", "subgoal_test_prob", "tau", "eta"):
             v = getattr(self, name)
             if not _is_real(v) or not 0.0 <= v <= 1.0:
@@ -200,6 +206,7 @@ class Hierarchy(TensorDictModuleBase):
                     random_action_prob=config.random_action_prob,
                     q_bound=q_bound,
                     explore=kinds[i] == "rnd",
+                    explore_critic=config.explore_critic,
                 )
             )
         self.levels = nn.ModuleList(levels)

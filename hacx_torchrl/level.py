@@ -96,6 +96,8 @@ class BoundedCritic(nn.Module):
 
     ``q_offset = -ln(q_bound / q_init - 1)`` so that a fresh critic outputs about
     ``-q_init`` (HAC: 0.067) everywhere. With ``goal_dim=0`` there is no goal input.
+    ``output="linear"`` drops the sigmoid: ``-q_init + MLP(...)``, unbounded, its gradient
+    alive at the floor (the loss still clips the targets to ``[-q_bound, 0]``).
 
     Examples:
         >>> import torch
@@ -113,11 +115,14 @@ class BoundedCritic(nn.Module):
         q_bound: float,
         hidden: Sequence[int] = (64, 64, 64),
         q_init: float = 0.067,
+        output: str = "sigmoid",
     ) -> None:
         super().__init__()
         if q_bound <= q_init:
             raise ValueError(f"BoundedCritic: q_bound must be > q_init={q_init}, got {q_bound}")
-        self.goal_dim = goal_dim
+        if output not in ("sigmoid", "linear"):
+            raise ValueError(f"BoundedCritic: output must be 'sigmoid' or 'linear', got {output!r}")
+        self.goal_dim, self.output, self.q_init = goal_dim, output, float(q_init)
         self.q_bound = float(q_bound)
         self.q_offset = -math.log(q_bound / q_init - 1.0)
         self.net = _mlp(obs_dim + goal_dim + action_dim, 1, hidden)
@@ -125,6 +130,8 @@ class BoundedCritic(nn.Module):
     def forward(self, observation: torch.Tensor, *inputs: torch.Tensor) -> torch.Tensor:
         # inputs = (goal, action) or (action,) when goal_dim == 0
         x = torch.cat([observation, *inputs], -1)
+        if self.output == "linear":
+            return self.net(x) - self.q_init
         return -self.q_bound * torch.sigmoid(self.net(x) + self.q_offset)
 
 
@@ -153,6 +160,8 @@ class Level(nn.Module):
         random_action_prob: probability of a uniform random action in training.
         q_bound: the critic's bound (default ``horizon``, HAC's ``-H``).
         explore: whether to add HACx's exploration head.
+        explore_critic: its critic's output, ``"sigmoid"`` (HAC's bounded critic) or
+            ``"linear"`` (see :class:`BoundedCritic`).
 
     Examples:
         >>> import torch
@@ -177,6 +186,7 @@ class Level(nn.Module):
         random_action_prob: float = 0.3,
         q_bound: float | None = None,
         explore: bool = False,
+        explore_critic: str = "sigmoid",
     ) -> None:
         super().__init__()
         if horizon < 1:
@@ -212,7 +222,7 @@ class Level(nn.Module):
                 out_keys=["action"],
             )
             self.explore_critic = TensorDictModule(
-                BoundedCritic(obs_dim, 0, adim, self.q_bound, hidden),
+                BoundedCritic(obs_dim, 0, adim, self.q_bound, hidden, output=explore_critic),
                 in_keys=["observation", "action"],
                 out_keys=["state_action_value"],
             )

@@ -100,6 +100,9 @@ class RunConfig:
     rnd_update_steps: int = _field(D.RND_UPDATE_STEPS, "HACx/rnd: Adam steps of the RND predictor's end-of-phase "
                                    "update (fewer leave rarely visited states new)", low=1)
     rnd_epsilon: float = _field(D.RND_EPSILON, "HACx/rnd: novelty threshold (units of the target codes' spread)")
+    explore_critic: str = _field(D.EXPLORE_CRITIC, "HACx/rnd: pi_e's critic output: sigmoid (HAC's bounded critic; "
+                                 "it saturates at -H when no row reaches a new state) or linear (targets still "
+                                 "clipped to [-H, 0])", choices=D.EXPLORE_CRITICS)
     checkpoint_every: int = _field(D.CHECKPOINT_EVERY, "training episodes between checkpoints (0: only at the end)",
                                    low=0)
 

@@ -81,6 +81,7 @@ def test_hierarchy_forward_is_greedy_top_down():
         (dict(exploration=["rnd", "none", "none"]), "exploration"),
         (dict(tau=1.5), "tau"),
         (dict(noise=-0.1), "noise"),
+        (dict(explore_critic="tanh"), "explore_critic"),
     ],
 )
 def test_config_errors_name_the_field(kwargs, field):
@@ -91,3 +92,25 @@ def test_config_errors_name_the_field(kwargs, field):
 def test_unknown_preset():
     with pytest.raises(ValueError, match="allowed values"):
         preset("bogus")
+
+
+def test_a_sigmoid_critic_at_its_floor_passes_no_gradient_and_a_linear_one_does():
+    # pi_e's critic once every target is -H: the sigmoid output is pinned at the floor, so
+    # neither the actor (dQ/da) nor the critic's own weights can learn from a rare new state.
+    from hacx_torchrl.level import BoundedCritic
+
+    torch.manual_seed(0)
+    sig = BoundedCritic(obs_dim=4, goal_dim=0, action_dim=2, q_bound=10)
+    lin = BoundedCritic(obs_dim=4, goal_dim=0, action_dim=2, q_bound=10, output="linear")
+    lin.net.load_state_dict(sig.net.state_dict())
+    with torch.no_grad():
+        list(sig.net.modules())[-1].bias.add_(20.0)  # sigmoid(x + 20 + offset) ~ 1: Q ~ -10
+        list(lin.net.modules())[-1].bias.add_(-10.0 + 0.067)  # the same -10 without the sigmoid
+    obs, act = torch.randn(16, 4), torch.randn(16, 2, requires_grad=True)
+    q_sig, q_lin = sig(obs, act), lin(obs, act)
+    assert torch.allclose(q_sig, torch.full_like(q_sig, -10.0), atol=1e-3) and (q_lin - q_sig).abs().max() < 1.0
+    (g_sig,) = torch.autograd.grad(q_sig.sum(), act)
+    (g_lin,) = torch.autograd.grad(q_lin.sum(), act)
+    assert g_sig.norm() < 1e-4 * g_lin.norm() and g_lin.norm() > 0
+    with pytest.raises(ValueError, match="output"):
+        BoundedCritic(obs_dim=4, goal_dim=0, action_dim=2, q_bound=10, output="tanh")

@@ -35,6 +35,7 @@ TRAINING_CASES = [
         "--levels", "--horizon", "--episodes", "--steps", "--eval-every", "--test-episodes", "--batch-size",
         "--updates", "--pretrain", "--rnd-phase", "--rnd-update-steps", "--checkpoint-every", "--seed")],
     *[([f"--rnd-epsilon={v}"], "--rnd-epsilon must be a number > 0 (finite)") for v in ("nan", "inf", "-inf", "0", "-1")],
+    (["--explore-critic", "tanh"], "argument --explore-critic: invalid choice: 'tanh' (choose from 'sigmoid', 'linear')"),
     # "--flag=-inf": argparse reads a separate "-inf" as an option
     *[([f"--tau={v}"], "--tau must be in [0, 1] (a finite number)") for v in ("nan", "inf", "-inf", "1.5")],
     *[([f"--random-action-prob={v}"], "--random-action-prob must be in [0, 1]") for v in ("nan", "inf", "-0.1")],
@@ -148,7 +149,9 @@ def _script(monkeypatch, *argv):
 INSPECT_CASES = [
     (["diagnose.py", "{empty}"], "config.json: is missing: not a run folder"),
     (["diagnose.py", "{tmp}/nowhere"], "is not a folder"),
-    (["diagnose.py", "{run}", "--samples", "0"], "--samples and --trials must be >= 1"),
+    (["diagnose.py", "{run}", "--samples", "0"], "--samples, --trials and --goals must be >= 1"),
+    (["diagnose.py", "{run}", "--goals", "0"], "--samples, --trials and --goals must be >= 1"),
+    (["diagnose.py", "{run}", "--path-distances", "nan"], "--path-distances must be finite numbers >= 0"),
     (["diagnose.py", "{run}", "--distances", "nan"], "--distances must be finite numbers > 0"),
     (["video.py", "{run}", "--out", "{tmp}/x.gif", "--size", "-5"], "--size must be in [16, 4096]"),
     (["video.py", "{run}", "--out", "{tmp}/x.gif", "--stride", "0"], "--stride must be >= 1"),
