@@ -162,7 +162,8 @@ def _our_processes(path: str) -> list[int]:
 
 def test_ctrl_c_stops_every_trial_and_a_rerun_resumes_them(tmp_path, ray_session, capsys):
     out = tmp_path / "sweep"
-    argv = grid(out, "hac", "hacx", episodes=12, extra=["--checkpoint-every", "2"])
+    # 30 episodes: on a loaded machine 12 could all finish before this loop saw both trials past 4
+    argv = grid(out, "hac", "hacx", episodes=30, extra=["--checkpoint-every", "2"])
     env = {**os.environ, "OMP_NUM_THREADS": "1", "PYTHONPATH": os.pathsep.join([ROOT, os.environ.get("PYTHONPATH", "")])}
     proc = subprocess.Popen([sys.executable, os.path.join(ROOT, "recipes", "sweep.py"), *argv, "--num-cpus", "2"],
                             cwd=ROOT, env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
@@ -190,9 +191,9 @@ def test_ctrl_c_stops_every_trial_and_a_rerun_resumes_them(tmp_path, ray_session
     # the same command again (here on the module's Ray) resumes each from its checkpoint: no gap, no duplicate
     assert main(argv) == 0, capsys.readouterr().err
     for run in runs:
-        assert train_episodes(run) == list(range(12))
+        assert train_episodes(run) == list(range(30))
         evals = pd.read_csv(run / "log.csv").query("kind == 'eval'")["episode"].tolist()
-        assert evals == list(range(0, 13, 2))
+        assert evals == list(range(0, 31, 2))
         attempts = [ln for ln in open(f"{run}.log") if ln.startswith("=== ")]
         assert len(attempts) in (1, 2) and ("--resume" in attempts[-1]) == (len(attempts) == 2)
 
