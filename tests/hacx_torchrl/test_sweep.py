@@ -162,7 +162,7 @@ def _our_processes(path: str) -> list[int]:
 
 def test_ctrl_c_stops_every_trial_and_a_rerun_resumes_them(tmp_path, ray_session, capsys):
     out = tmp_path / "sweep"
-    # 30 episodes: on a loaded machine 12 could all finish before this loop saw both trials past 4
+    # 30 episodes: room for the interrupt on a loaded machine
     argv = grid(out, "hac", "hacx", episodes=30, extra=["--checkpoint-every", "2"])
     env = {**os.environ, "OMP_NUM_THREADS": "1", "PYTHONPATH": os.pathsep.join([ROOT, os.environ.get("PYTHONPATH", "")])}
     proc = subprocess.Popen([sys.executable, os.path.join(ROOT, "recipes", "sweep.py"), *argv, "--num-cpus", "2"],
@@ -175,8 +175,11 @@ def test_ctrl_c_stops_every_trial_and_a_rerun_resumes_them(tmp_path, ray_session
         except Exception:  # the log is being written
             return False
 
-    deadline = time.monotonic() + 240
-    while time.monotonic() < deadline and not all(map(started, runs)) and proc.poll() is None:
+    # once seen started, a run stays started: a single poll can catch its log mid-write or its
+    # checkpoint mid-rename, and on a loaded machine both runs rarely look started at the same poll
+    seen, deadline = set(), time.monotonic() + 240
+    while time.monotonic() < deadline and len(seen) < len(runs) and proc.poll() is None:
+        seen.update(str(run) for run in runs if str(run) not in seen and started(run))
         time.sleep(0.2)
     proc.send_signal(signal.SIGINT)
     log, _ = proc.communicate(timeout=120)
