@@ -161,13 +161,7 @@ def _our_processes(path: str) -> list[int]:
 
 
 def test_ctrl_c_stops_every_trial_and_a_rerun_resumes_them(tmp_path, ray_session, capsys):
-    out = tmp_path / "sweep"
-    # 30 episodes: room for the interrupt on a loaded machine
-    argv = grid(out, "hac", "hacx", episodes=30, extra=["--checkpoint-every", "2"])
     env = {**os.environ, "OMP_NUM_THREADS": "1", "PYTHONPATH": os.pathsep.join([ROOT, os.environ.get("PYTHONPATH", "")])}
-    proc = subprocess.Popen([sys.executable, os.path.join(ROOT, "recipes", "sweep.py"), *argv, "--num-cpus", "2"],
-                            cwd=ROOT, env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
-    runs = [out / "point_reacher" / m / "seed_0" for m in ("hac", "hacx")]
 
     def started(run) -> bool:
         try:
@@ -175,14 +169,23 @@ def test_ctrl_c_stops_every_trial_and_a_rerun_resumes_them(tmp_path, ray_session
         except Exception:  # the log is being written
             return False
 
-    # once seen started, a run stays started: a single poll can catch its log mid-write or its
-    # checkpoint mid-rename, and on a loaded machine both runs rarely look started at the same poll
-    seen, deadline = set(), time.monotonic() + 240
-    while time.monotonic() < deadline and len(seen) < len(runs) and proc.poll() is None:
-        seen.update(str(run) for run in runs if str(run) not in seen and started(run))
-        time.sleep(0.2)
-    proc.send_signal(signal.SIGINT)
-    log, _ = proc.communicate(timeout=120)
+    # If both trials finish before the interrupt lands (seen in full-suite runs), try again with a
+    # budget 10x larger: the test needs a sweep that is still running when Ctrl-C comes.
+    for episodes in (30, 300):
+        out = tmp_path / f"sweep_{episodes}"
+        argv = grid(out, "hac", "hacx", episodes=episodes, extra=["--checkpoint-every", "2"])
+        proc = subprocess.Popen([sys.executable, os.path.join(ROOT, "recipes", "sweep.py"), *argv, "--num-cpus", "2"],
+                                cwd=ROOT, env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+        runs = [out / "point_reacher" / m / "seed_0" for m in ("hac", "hacx")]
+        # once seen started, a run stays started: one poll can catch a log mid-write or a checkpoint mid-rename
+        seen, deadline = set(), time.monotonic() + 240
+        while time.monotonic() < deadline and len(seen) < len(runs) and proc.poll() is None:
+            seen.update(str(run) for run in runs if str(run) not in seen and started(run))
+            time.sleep(0.2)
+        proc.send_signal(signal.SIGINT)
+        log, _ = proc.communicate(timeout=120)
+        if not (proc.returncode == 0 and "2 trials: 2 done" in log):
+            break
     assert proc.returncode == 130, log
     assert "interrupted: stopping" in log and "interrupted" in log.splitlines()[-1], log
     assert _our_processes(str(out)) == [], "a recipe outlived the sweep"
@@ -194,9 +197,9 @@ def test_ctrl_c_stops_every_trial_and_a_rerun_resumes_them(tmp_path, ray_session
     # the same command again (here on the module's Ray) resumes each from its checkpoint: no gap, no duplicate
     assert main(argv) == 0, capsys.readouterr().err
     for run in runs:
-        assert train_episodes(run) == list(range(30))
+        assert train_episodes(run) == list(range(episodes))
         evals = pd.read_csv(run / "log.csv").query("kind == 'eval'")["episode"].tolist()
-        assert evals == list(range(0, 31, 2))
+        assert evals == list(range(0, episodes + 1, 2))
         attempts = [ln for ln in open(f"{run}.log") if ln.startswith("=== ")]
         assert len(attempts) in (1, 2) and ("--resume" in attempts[-1]) == (len(attempts) == 2)
 
