@@ -160,9 +160,20 @@ def _our_processes(path: str) -> list[int]:
     return pids
 
 
-@pytest.mark.xfail(strict=False, reason="fails in most full-suite runs on the 2-core machine (sweep exits 0, not 130) "
-                   "and passes alone or with any subset; cause not found yet (see the session-6 note); it runs "
-                   "and reports XPASS/XFAIL every time")
+def _popen_with_ctrl_c(argv, **kw) -> subprocess.Popen:
+    """Start ``argv`` as a terminal's foreground job: SIGINT at its default (a KeyboardInterrupt in Python).
+
+    A process started in the background of a non-interactive shell (as CI may start the suite) has SIGINT
+    ignored, and an ignored signal stays ignored across fork and exec: the sweep would never see Ctrl-C.
+    A handled signal is reset to its default at exec, so handling it here for the fork is enough.
+    """
+    previous = signal.signal(signal.SIGINT, signal.default_int_handler)
+    try:
+        return subprocess.Popen(argv, **kw)
+    finally:
+        signal.signal(signal.SIGINT, previous)
+
+
 def test_ctrl_c_stops_every_trial_and_a_rerun_resumes_them(tmp_path, ray_session, capsys):
     env = {**os.environ, "OMP_NUM_THREADS": "1", "PYTHONPATH": os.pathsep.join([ROOT, os.environ.get("PYTHONPATH", "")])}
 
@@ -172,23 +183,19 @@ def test_ctrl_c_stops_every_trial_and_a_rerun_resumes_them(tmp_path, ray_session
         except Exception:  # the log is being written
             return False
 
-    # If both trials finish before the interrupt lands (seen in full-suite runs), try again with a
-    # budget 10x larger: the test needs a sweep that is still running when Ctrl-C comes.
-    for episodes in (30, 300):
-        out = tmp_path / f"sweep_{episodes}"
-        argv = grid(out, "hac", "hacx", episodes=episodes, extra=["--checkpoint-every", "2"])
-        proc = subprocess.Popen([sys.executable, os.path.join(ROOT, "recipes", "sweep.py"), *argv, "--num-cpus", "2"],
-                                cwd=ROOT, env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
-        runs = [out / "point_reacher" / m / "seed_0" for m in ("hac", "hacx")]
-        # once seen started, a run stays started: one poll can catch a log mid-write or a checkpoint mid-rename
-        seen, deadline = set(), time.monotonic() + 240
-        while time.monotonic() < deadline and len(seen) < len(runs) and proc.poll() is None:
-            seen.update(str(run) for run in runs if str(run) not in seen and started(run))
-            time.sleep(0.2)
-        proc.send_signal(signal.SIGINT)
-        log, _ = proc.communicate(timeout=120)
-        if not (proc.returncode == 0 and "2 trials: 2 done" in log):
-            break
+    episodes = 30
+    out = tmp_path / "sweep"
+    argv = grid(out, "hac", "hacx", episodes=episodes, extra=["--checkpoint-every", "2"])
+    proc = _popen_with_ctrl_c([sys.executable, os.path.join(ROOT, "recipes", "sweep.py"), *argv, "--num-cpus", "2"],
+                              cwd=ROOT, env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    runs = [out / "point_reacher" / m / "seed_0" for m in ("hac", "hacx")]
+    # once seen started, a run stays started: one poll can catch a log mid-write or a checkpoint mid-rename
+    seen, deadline = set(), time.monotonic() + 240
+    while time.monotonic() < deadline and len(seen) < len(runs) and proc.poll() is None:
+        seen.update(str(run) for run in runs if str(run) not in seen and started(run))
+        time.sleep(0.2)
+    proc.send_signal(signal.SIGINT)
+    log, _ = proc.communicate(timeout=120)
     assert proc.returncode == 130, log
     assert "interrupted: stopping" in log and "interrupted" in log.splitlines()[-1], log
     assert _our_processes(str(out)) == [], "a recipe outlived the sweep"
