@@ -55,3 +55,24 @@ def test_train_throughput_workers_run_both_code_trees(tmp_path):
     df = pd.read_csv(tmp_path / "train_throughput.csv")
     assert list(df.columns) == ["case", "round", "baseline_eph", "new_eph", "speedup"] and len(df) == 3
     assert _rows(tmp_path / "train_throughput_profile.csv") == 3  # baseline, new, new1
+
+
+def test_sync_wait_share_is_the_idle_share_of_worker_time():
+    sys.path.insert(0, os.path.join(ROOT, "benchmarks"))
+    try:
+        from sync_wait import wait_share
+    finally:
+        sys.path.pop(0)
+    import numpy as np
+
+    # k = 1: batches (1, 3) and (2, 2): busy 8 of 2 x (3 + 2) = 10 worker-seconds
+    assert wait_share(np.array([1.0, 3.0, 2.0, 2.0]), k=1) == pytest.approx(0.2)
+    # k = 2: one batch, each worker 4 s: no wait; a fifth episode is not a full batch and is dropped
+    assert wait_share(np.array([1.0, 3.0, 2.0, 2.0, 9.0]), k=2) == pytest.approx(0.0)
+
+
+def test_sync_wait_bad_episodes_exit_2_with_one_line():
+    env = {**os.environ, "OMP_NUM_THREADS": "1", "PYTHONPATH": ROOT + os.pathsep + os.environ.get("PYTHONPATH", "")}
+    out = subprocess.run([sys.executable, os.path.join(ROOT, "benchmarks", "sync_wait.py"), "--episodes", "1"],
+                         capture_output=True, text=True, timeout=300, env=env, cwd=ROOT)
+    assert out.returncode == 2 and len(out.stderr.strip().splitlines()) == 1 and "--episodes" in out.stderr, out.stderr
