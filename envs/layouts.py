@@ -389,6 +389,16 @@ def path_distances(grid: OccupancyGrid, start: np.ndarray) -> np.ndarray:
     return dist
 
 
+def corridor_cells(layout: Layout, cell: float = 0.5) -> tuple[np.ndarray, np.ndarray]:
+    """The free cells reachable from the centre of ``layout``'s start region: their centres
+    ``[n, 2]`` (row-major order) and their :func:`path_distances` (m) ``[n]``, the distance
+    along the corridor that maze diagnostics draw goals and visits by."""
+    grid = occupancy_grid(layout, cell=cell)
+    dist = path_distances(grid, (layout.start.low + layout.start.high) / 2)
+    iy, ix = np.nonzero(np.isfinite(dist))
+    return np.array([grid.center(a, b) for a, b in zip(iy, ix)]).reshape(-1, 2), dist[iy, ix]
+
+
 def path_length(path: np.ndarray) -> float:
     return float(np.sum(np.linalg.norm(np.diff(path, axis=0), axis=-1)))
 

@@ -252,11 +252,7 @@ def path_reach(collector, layout: layouts.Layout, distances: Sequence[float], *,
     """
     if goals < 1 or not tolerance > 0:
         raise ValueError(f"path_reach: need goals >= 1 and tolerance > 0, got {goals} and {tolerance}")
-    grid = layouts.occupancy_grid(layout, cell=cell)
-    dist = layouts.path_distances(grid, (layout.start.low + layout.start.high) / 2)
-    iy, ix = np.nonzero(np.isfinite(dist))
-    centres = np.array([grid.center(a, b) for a, b in zip(iy, ix)])
-    along = dist[iy, ix]
+    centres, along = layouts.corridor_cells(layout, cell=cell)
     ok = np.ones(len(along), bool) if allowed is None else np.asarray(allowed(centres), bool)
     rng = np.random.default_rng(seed)
     results = []

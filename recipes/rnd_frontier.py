@@ -18,7 +18,6 @@ Example:
 """
 
 import argparse
-import collections
 import itertools
 
 import numpy as np
@@ -32,26 +31,10 @@ LAYOUTS = {"spiral_maze": layouts.spiral_maze, "four_rooms": layouts.four_rooms,
 FRINGE = 10.0  # m of corridor before the frontier that count as the fringe
 
 
-def corridor_distance(layout: layouts.Layout, cell: float = 0.5) -> tuple[np.ndarray, np.ndarray, float]:
-    """Centres of the free cells reachable from the start's centre, their BFS distance (m), the cell size."""
-    grid = layouts.occupancy_grid(layout, cell=cell)
-    start = grid.index((layout.start.low + layout.start.high) / 2)
-    dist = {start: 0.0}
-    queue = collections.deque([start])
-    while queue:
-        iy, ix = queue.popleft()
-        for dy, dx in ((1, 0), (-1, 0), (0, 1), (0, -1)):
-            v = (iy + dy, ix + dx)
-            if v not in dist and 0 <= v[0] < grid.free.shape[0] and 0 <= v[1] < grid.free.shape[1] and grid.free[v]:
-                dist[v] = dist[(iy, ix)] + cell
-                queue.append(v)
-    cells = list(dist)
-    return np.array([grid.center(*c) for c in cells]), np.array([dist[c] for c in cells]), cell
-
-
 def measure(layout, *, update_steps, epsilon, phases, points, decay, frontier, advance, frontier_max, seed):
     """One curriculum on the visitation model; a row per phase."""
-    centres, d, cell = corridor_distance(layout)
+    cell = 0.5
+    centres, d = layouts.corridor_cells(layout, cell=cell)
     rng = np.random.default_rng(seed)
     rnd = RNDCurriculum(input_low=layout.low, input_high=layout.high, update_steps=update_steps, epsilon=epsilon,
                         seed=seed)

@@ -127,6 +127,22 @@ def test_path_distances_follow_free_cells_around_walls():
         layouts.path_distances(grid, [1.5, 0.5])
 
 
+def test_corridor_cells_are_the_free_cells_reachable_from_the_start_with_their_path_distance():
+    layout = layouts.spiral_maze()
+    centres, along = layouts.corridor_cells(layout, cell=0.5)
+    grid = layouts.occupancy_grid(layout, cell=0.5)
+    dist = layouts.path_distances(grid, (layout.start.low + layout.start.high) / 2)
+    assert centres.shape == (np.isfinite(dist).sum(), 2) and along.shape == (len(centres),)
+    assert layout.is_free(centres).all()
+    idx = [grid.index(c) for c in centres]
+    assert np.array_equal(along, [dist[i] for i in idx]) and len(set(idx)) == len(idx)
+    start = grid.index((layout.start.low + layout.start.high) / 2)
+    assert along[idx.index(start)] == 0.0
+    # along the spiral's corridor the far end is much further than in a straight line
+    far = np.argmax(along)
+    assert along[far] > 3 * np.linalg.norm(centres[far] - (layout.start.low + layout.start.high) / 2)
+
+
 def test_random_rooms_draw_every_ordered_room_pair_and_never_one_room():
     layout = layouts.four_rooms(rooms="random")
     random = np.random.RandomState(0)
