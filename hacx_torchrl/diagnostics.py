@@ -23,7 +23,7 @@ from hacx_torchrl.hierarchy import Hierarchy
 from hacx_torchrl.transition import TransitionType
 
 __all__ = ["level_goal_space", "hindsight_goal_stats", "actor_saturation", "q_action_spread", "greedy_reach",
-           "walking_speed", "path_reach"]
+           "walking_speed", "path_reach", "visited_frontier"]
 
 
 def _check_index(agent: Hierarchy, index: int) -> None:
@@ -266,3 +266,20 @@ def path_reach(collector, layout: layouts.Layout, distances: Sequence[float], *,
                        closest_distance=float(ep["closest_distance"].mean()))
         results.append(row)
     return results
+
+
+def visited_frontier(layout: layouts.Layout, visited: Callable[[np.ndarray], np.ndarray], *, cell: float = 0.5,
+                     quantile: float = 0.95) -> dict[str, float]:
+    """How far along a maze a run's visits go: path distances (m, along the corridor from the
+    start region's centre) of the free cells whose centre ``visited(points) -> bool`` accepts.
+
+    Returns ``max`` and ``quantile`` (the ``quantile``-th share) of those distances and how many
+    cells were visited (``cells``); NaNs and 0 if none was.
+    """
+    if not 0 <= quantile <= 1:
+        raise ValueError(f"visited_frontier: quantile must be in [0, 1], got {quantile}")
+    centres, along = layouts.corridor_cells(layout, cell=cell)
+    d = along[np.asarray(visited(centres), bool)]
+    if not len(d):
+        return {"max": float("nan"), "quantile": float("nan"), "cells": 0}
+    return {"max": float(d.max()), "quantile": float(np.quantile(d, quantile)), "cells": int(len(d))}

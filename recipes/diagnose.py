@@ -4,7 +4,8 @@ For every level, on a sample of its replay buffer: the share of hindsight-goal r
 that reach their goal and that already meet it at the start state, the actor's share
 of actions at a bound, and how much Q varies over random actions. Then the greedy
 bottom level's progress towards subgoals placed around the start, and (``--path-distances``)
-how far along the maze the greedy hierarchy reaches goals the run visited.
+how far along the maze the greedy hierarchy reaches goals the run visited. For a maze it
+first prints the visited frontier (how far along the corridor the run's visits go).
 
 Example:
     python recipes/diagnose.py runs/results/ant_four_rooms/hac/seed_0 --distances 1 2 3
@@ -16,7 +17,8 @@ import logging
 
 import torch
 
-from hacx_torchrl.diagnostics import actor_saturation, greedy_reach, hindsight_goal_stats, path_reach, q_action_spread
+from hacx_torchrl.diagnostics import (actor_saturation, greedy_reach, hindsight_goal_stats, path_reach,
+                                      q_action_spread, visited_frontier)
 from hacx_torchrl.experiment import open_run
 
 if __name__ == "__main__":
@@ -28,6 +30,7 @@ if __name__ == "__main__":
     p.add_argument("--trials", type=int, default=5, help="resets per greedy-reach subgoal (default: 5)")
     p.add_argument("--path-distances", type=float, nargs="+", default=[],
                    help="test the greedy hierarchy on visited goals this many metres of path from the start")
+    p.add_argument("--frontier-only", action="store_true", help="print the visited frontier and stop (no probes)")
     p.add_argument("--goals", type=int, default=3, help="goals per --path-distances entry (default: 3)")
     args = p.parse_args()
     if args.samples < 1 or args.trials < 1 or args.goals < 1:
@@ -42,9 +45,20 @@ if __name__ == "__main__":
     trainer = open_run(p, args.run)  # reads only: the run may still be training
     agent = trainer.agent
     layout = getattr(getattr(trainer.env.base_env, "task", None), "layout", None)
-    if args.path_distances and layout is None:
-        p.error("--path-distances: the run's task has no layout (a hacx_envs navigation task)")
+    for flag, given in (("--path-distances", args.path_distances), ("--frontier-only", args.frontier_only)):
+        if given and layout is None:
+            p.error(f"{flag}: the run's task has no layout (a hacx_envs navigation task)")
     print(f"{args.run}: episode {trainer.episode}")
+
+    def visited(points):
+        return trainer.visits[trainer.map_cells(points)] > 0
+
+    if layout is not None:
+        f = visited_frontier(layout, visited)
+        print(f"visited frontier: {f['max']:.0f} m of path from the start at most, {f['quantile']:.0f} m at the "
+              f"95th percentile ({f['cells']} visited 0.5 m cells)")
+    if args.frontier_only:
+        raise SystemExit(0)
     print("level  rows      HG share  HG reached  HG met at start  actor at bound  Q mean  Q std over actions")
     for i, rb in enumerate(trainer.buffers):
         if len(rb) == 0:
@@ -64,10 +78,6 @@ if __name__ == "__main__":
         print(f"  d = {d:g} m: progress {progress:.2f} m, reached {reached:.2f}")
     if args.path_distances:
         print("greedy hierarchy (test mode) towards visited goals at a path distance d from the start:")
-
-        def visited(points):
-            return trainer.visits[trainer.map_cells(points)] > 0
-
         for r in path_reach(trainer.collector, layout, args.path_distances, goals=args.goals, allowed=visited):
             if r["goals"]:
                 print(f"  d = {r['distance']:g} m: success {r['success']:.2f}, closest {r['closest_distance']:.1f} m "

@@ -8,10 +8,11 @@ import torch
 from tensordict import TensorDict
 
 import hacx_envs
+from hacx_envs import layouts
 from hacx_torchrl import GoalEnv, Hierarchy, HierarchyConfig, TransitionType, level_key, preset
 from hacx_torchrl import HierarchicalCollector
 from hacx_torchrl.diagnostics import (actor_saturation, greedy_reach, hindsight_goal_stats, path_reach,
-                                      q_action_spread, walking_speed)
+                                      q_action_spread, visited_frontier, walking_speed)
 from test_collector import make
 from toy import line_spec
 
@@ -152,3 +153,21 @@ def test_path_reach_tests_goals_along_the_path_and_evaluate_cycles_them():
     assert path_reach(col, layout, [3.0], allowed=lambda p: p[:, 0] > 100)[0]["goals"] == 0
     with pytest.raises(ValueError, match="goals must be"):
         col.evaluate(1, goals=np.zeros(2))
+
+
+def test_visited_frontier_is_the_path_distance_of_the_farthest_visited_cells():
+    layout = layouts.spiral_maze()
+    grid = layouts.occupancy_grid(layout, cell=0.5)
+    dist = layouts.path_distances(grid, (layout.start.low + layout.start.high) / 2)
+
+    def within(m):  # visits every cell up to m metres of path from the start
+        return lambda p: np.array([dist[grid.index(x)] <= m for x in p])
+
+    f = visited_frontier(layout, within(20.0))
+    assert f["max"] == 20.0 and 15.0 < f["quantile"] < 20.0  # the corridor widens nowhere near the start
+    assert f["cells"] == int((dist <= 20.0).sum())
+    assert visited_frontier(layout, within(40.0))["max"] == 40.0
+    none = visited_frontier(layout, lambda p: np.zeros(len(p), bool))
+    assert none["cells"] == 0 and np.isnan(none["max"])
+    with pytest.raises(ValueError, match="quantile"):
+        visited_frontier(layout, within(1.0), quantile=2.0)

@@ -46,9 +46,12 @@ def test_each_recipe_runs_a_tiny_budget(tmp_path, task):
                    "--path-distances", "0", "1000", "--goals", "1")
         assert diag.returncode == 0, diag.stderr[-2000:]
         lines = diag.stdout.splitlines()
-        assert [ln.split()[0] for ln in lines[2:4]] == ["0", "1"] and "d = 1 m: progress" in lines[-4], diag.stdout
+        assert lines[1].startswith("visited frontier: ") and "visited 0.5 m cells" in lines[1], diag.stdout
+        assert [ln.split()[0] for ln in lines[3:5]] == ["0", "1"] and "d = 1 m: progress" in lines[-4], diag.stdout
         # the start's own cell was visited; nothing 1,000 m along the path exists
         assert lines[-2].startswith("  d = 0 m: success") and lines[-1] == "  d = 1000 m: no visited goal there"
+        only = run("diagnose.py", str(tmp_path / "run"), "--frontier-only")
+        assert only.returncode == 0 and only.stdout.splitlines()[1:] == [lines[1]], only.stdout
         bad = run("diagnose.py", str(tmp_path / "run"), "--path-distances", "-1")
         assert bad.returncode == 2 and "--path-distances must be finite numbers >= 0" in bad.stderr
 
