@@ -23,7 +23,7 @@ from hacx_torchrl.hierarchy import Hierarchy
 from hacx_torchrl.transition import TransitionType
 
 __all__ = ["level_goal_space", "hindsight_goal_stats", "actor_saturation", "q_action_spread", "greedy_reach",
-           "walking_speed", "path_reach", "visited_frontier"]
+           "walking_speed", "path_reach", "visited_frontier", "subgoal_distance"]
 
 
 def _check_index(agent: Hierarchy, index: int) -> None:
@@ -100,6 +100,32 @@ def actor_saturation(agent: Hierarchy, index: int, batch: TensorDictBase, *, tol
     half = (level.action_high - level.action_low) / 2
     edge = torch.minimum(action - level.action_low, level.action_high - action)
     return float((edge <= tol * half).float().mean())
+
+
+@torch.no_grad()
+def subgoal_distance(agent: Hierarchy, index: int, batch: TensorDictBase) -> dict[str, float]:
+    """How far level ``index``'s subgoals lie from where they are set (``index`` >= 1).
+
+    Distance in the subgoal space's position coordinates (``x``, ``y`` where it names them,
+    else all). ``achieved``: median over the hindsight-action rows, whose action is the state
+    the level below actually reached in its attempt, i.e. how far one attempt of the level
+    below gets; ``greedy``: median of the level's actor's own subgoals on the batch's states
+    and goals, and ``greedy_p90`` their 90th percentile. A level whose attempts could cover
+    H times its lower level's but whose subgoals do not grow with it spends its horizon
+    without covering distance.
+    """
+    _check_index(agent, index)
+    if index == 0:
+        raise ValueError("subgoal_distance: level 0's actions are primitive actions, not subgoals")
+    space, project = agent.task_spec.subgoal, agent.task_spec.project_subgoal
+    dims = [i for i, n in enumerate(space.names) if n in ("x", "y")] or list(range(space.dim))
+    at = project(batch.get("observation").numpy().astype(np.float64))[:, dims]
+    greedy = agent.levels[index].actor.module(*_inputs(batch, False)).numpy()[:, dims]
+    d_greedy = np.linalg.norm(greedy - at, axis=-1)
+    ha = (batch.get("transition_type") == int(TransitionType.HINDSIGHT_ACTION)).numpy().reshape(-1)
+    d_achieved = np.linalg.norm(batch.get("action").numpy()[:, dims] - at, axis=-1)[ha]
+    return {"achieved": float(np.median(d_achieved)) if ha.any() else float("nan"),
+            "greedy": float(np.median(d_greedy)), "greedy_p90": float(np.quantile(d_greedy, 0.9))}
 
 
 @torch.no_grad()

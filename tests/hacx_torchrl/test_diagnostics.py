@@ -12,7 +12,7 @@ from hacx_envs import layouts
 from hacx_torchrl import GoalEnv, Hierarchy, HierarchyConfig, TransitionType, level_key, preset
 from hacx_torchrl import HierarchicalCollector
 from hacx_torchrl.diagnostics import (actor_saturation, greedy_reach, hindsight_goal_stats, path_reach,
-                                      q_action_spread, visited_frontier, walking_speed)
+                                      q_action_spread, subgoal_distance, visited_frontier, walking_speed)
 from test_collector import make
 from toy import line_spec
 
@@ -171,3 +171,20 @@ def test_visited_frontier_is_the_path_distance_of_the_farthest_visited_cells():
     assert none["cells"] == 0 and np.isnan(none["max"])
     with pytest.raises(ValueError, match="quantile"):
         visited_frontier(layout, within(1.0), quantile=2.0)
+
+
+def test_subgoal_distance_of_hindsight_subgoals_and_of_the_actors_own():
+    agent = line_agent()
+    # states 0, 1, 2, 4 with stored subgoals 1.5, 0, 5, 4: hindsight-action rows 0 and 2 give 1.5 and 3
+    batch = rows(obs=[0, 1, 2, 4], goal=[3.0] * 4, reward=[-1] * 4, ttype=[HA, HG, HA, HG])
+    batch.set("action", torch.tensor([[1.5], [0.0], [5.0], [4.0]]))
+    last = list(agent.levels[1].actor.module.net.modules())[-1]
+    with torch.no_grad():
+        last.weight.zero_()
+        last.bias.fill_(20.0)  # tanh(20) = 1: every subgoal at the upper bound, 10
+    out = subgoal_distance(agent, 1, batch)
+    assert out["achieved"] == pytest.approx(2.25)  # median of 1.5 and 3
+    assert out["greedy"] == pytest.approx(np.median([10, 9, 8, 6]), abs=1e-4)
+    assert out["greedy_p90"] == pytest.approx(np.quantile([10, 9, 8, 6], 0.9), abs=1e-4)
+    with pytest.raises(ValueError, match="primitive actions"):
+        subgoal_distance(agent, 0, batch)
