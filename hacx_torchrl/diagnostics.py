@@ -23,7 +23,8 @@ from hacx_torchrl.hierarchy import Hierarchy
 from hacx_torchrl.transition import TransitionType
 
 __all__ = ["level_goal_space", "hindsight_goal_stats", "actor_saturation", "q_action_spread", "greedy_reach",
-           "walking_speed", "path_reach", "visited_frontier", "subgoal_distance"]
+           "walking_speed", "path_reach", "visited_frontier", "subgoal_distance",
+           "subgoal_walls"]
 
 
 def _check_index(agent: Hierarchy, index: int) -> None:
@@ -126,6 +127,26 @@ def subgoal_distance(agent: Hierarchy, index: int, batch: TensorDictBase) -> dic
     d_achieved = np.linalg.norm(batch.get("action").numpy()[:, dims] - at, axis=-1)[ha]
     return {"achieved": float(np.median(d_achieved)) if ha.any() else float("nan"),
             "greedy": float(np.median(d_greedy)), "greedy_p90": float(np.quantile(d_greedy, 0.9))}
+
+
+@torch.no_grad()
+def subgoal_walls(agent: Hierarchy, index: int, batch: TensorDictBase, layout: layouts.Layout, *,
+                  points: int = 41) -> dict[str, float]:
+    """How often level ``index``'s greedy subgoals (``index`` >= 1) are out of a straight reach.
+
+    ``inside``: share of subgoals (x, y) inside a wall of ``layout`` (no attempt can end
+    there); ``blocked``: share whose straight segment from the state crosses a wall (checked
+    at ``points`` evenly spaced points), the ones a level below that heads straight for its
+    subgoal cannot reach.
+    """
+    _check_index(agent, index)
+    if index == 0 or points < 2:
+        raise ValueError(f"subgoal_walls: need a level >= 1 and points >= 2, got {index} and {points}")
+    at = agent.task_spec.project_subgoal(batch.get("observation").numpy().astype(np.float64))[:, :2]
+    goal = agent.levels[index].actor.module(*_inputs(batch, False)).numpy()[:, :2].astype(np.float64)
+    t = np.linspace(0.0, 1.0, points)[None, :, None]
+    free = layout.is_free(at[:, None, :] + t * (goal - at)[:, None, :])  # [rows, points]
+    return {"inside": float((~free[:, -1]).mean()), "blocked": float((~free.all(axis=1)).mean())}
 
 
 @torch.no_grad()

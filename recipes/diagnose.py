@@ -3,7 +3,8 @@
 For every level, on a sample of its replay buffer: the share of hindsight-goal rows
 that reach their goal and that already meet it at the start state, the actor's share
 of actions at a bound, Q over random actions and at the actor's own, and how far the
-level's subgoals lie (reached in hindsight and proposed by its actor). Then the greedy
+level's subgoals lie (reached in hindsight and proposed by its actor); in a maze, how many
+of the greedy subgoals lie inside a wall or behind one. Then the greedy
 bottom level's progress towards subgoals placed around the start, and (``--path-distances``)
 how far along the maze the greedy hierarchy reaches goals the run visited. For a maze it
 first prints the visited frontier (how far along the corridor the run's visits go).
@@ -19,7 +20,8 @@ import logging
 import torch
 
 from hacx_torchrl.diagnostics import (actor_saturation, greedy_reach, hindsight_goal_stats, path_reach,
-                                      q_action_spread, subgoal_distance, visited_frontier)
+                                      q_action_spread, subgoal_distance, subgoal_walls,
+                                      visited_frontier)
 from hacx_torchrl.experiment import open_run
 
 if __name__ == "__main__":
@@ -64,6 +66,7 @@ if __name__ == "__main__":
     # subgoal distance (m): where the level below got (hindsight-action rows) / the actor's own subgoals
     print("level  rows      HG share  HG reached  HG met at start  actor at bound  Q random  Q std over actions  "
           "Q greedy  subgoal distance achieved / greedy (p90)")
+    walls = []
     for i, rb in enumerate(trainer.buffers):
         if len(rb) == 0:
             print(f"{i:5d}  empty")
@@ -76,6 +79,12 @@ if __name__ == "__main__":
         print(f"{i:5d}  {len(rb):8d}  {hg['hindsight_goal_share']:8.2f}  {hg['reached_share']:10.2f}  "
               f"{hg['met_at_start_share']:15.2f}  {actor_saturation(agent, i, batch):14.2f}  {q['q_mean']:8.2f}  "
               f"{q['q_action_std']:18.3f}  {q['q_greedy']:8.2f}  {sub}")
+        if layout is not None and i > 0:
+            w = subgoal_walls(agent, i, batch, layout)
+            walls.append(f"level {i}: inside a wall {w['inside']:.2f}, behind one {w['blocked']:.2f}")
+    if walls:
+        print("greedy subgoals that a straight attempt cannot reach (share of the rows):")
+        print("\n".join(f"  {w}" for w in walls))
     print("greedy level 0 towards a subgoal at distance d (mean over 4 directions and trials):")
     for d in args.distances:
         res = greedy_reach(trainer.env, agent, [(d, 0), (-d, 0), (0, d), (0, -d)], trials=args.trials)

@@ -12,7 +12,8 @@ from hacx_envs import layouts
 from hacx_torchrl import GoalEnv, Hierarchy, HierarchyConfig, TransitionType, level_key, preset
 from hacx_torchrl import HierarchicalCollector
 from hacx_torchrl.diagnostics import (actor_saturation, greedy_reach, hindsight_goal_stats, path_reach,
-                                      q_action_spread, subgoal_distance, visited_frontier, walking_speed)
+                                      q_action_spread, subgoal_distance, subgoal_walls, visited_frontier,
+                                      walking_speed)
 from test_collector import make
 from toy import line_spec
 
@@ -188,3 +189,30 @@ def test_subgoal_distance_of_hindsight_subgoals_and_of_the_actors_own():
     assert out["greedy_p90"] == pytest.approx(np.quantile([10, 9, 8, 6], 0.9), abs=1e-4)
     with pytest.raises(ValueError, match="primitive actions"):
         subgoal_distance(agent, 0, batch)
+
+
+def test_subgoal_walls_counts_subgoals_inside_and_behind_a_wall():
+    from types import SimpleNamespace
+
+    env = GoalEnv(hacx_envs.load("point", "four_rooms", task_kwargs={"random": 0}))
+    agent = Hierarchy(preset("hac", levels=2, horizon=5), env.hierarchy_spec)
+    last = list(agent.levels[1].actor.module.net.modules())[-1]
+    with torch.no_grad():
+        last.weight.zero_()
+        last.bias.zero_()  # every subgoal at the centre of level 1's bounds, whatever the state
+    n, dim = 4, env.hierarchy_spec.state_dim
+    obs = torch.zeros(n, dim)
+    obs[:, 0] = torch.tensor([-6.0, -4.0, 4.0, 6.0])  # x of the point's state; y = 0
+    batch = TensorDict({"observation": obs, "goal": torch.zeros(n, env.hierarchy_spec.end_goal.dim),
+                        "transition_type": torch.full((n,), HA)}, [n])
+    with torch.no_grad():
+        gx = float(agent.levels[1].actor.module(obs, batch["goal"])[0, 0])
+    # a wall from gx - 3 to gx - 2 (any y) blocks the way from the two states left of it
+    behind = SimpleNamespace(is_free=lambda xy: ~((xy[..., 0] > gx - 3) & (xy[..., 0] < gx - 2)))
+    expect = float(np.mean(obs[:, 0].numpy() < gx - 3))
+    assert 0 < expect < 1
+    assert subgoal_walls(agent, 1, batch, behind) == pytest.approx({"inside": 0.0, "blocked": expect})
+    on_it = SimpleNamespace(is_free=lambda xy: np.abs(xy[..., 0] - gx) > 0.1)
+    assert subgoal_walls(agent, 1, batch, on_it) == pytest.approx({"inside": 1.0, "blocked": 1.0})
+    with pytest.raises(ValueError, match="level >= 1"):
+        subgoal_walls(agent, 0, batch, behind)
