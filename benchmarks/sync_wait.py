@@ -28,8 +28,6 @@ that wait, without any IPC or second process:
 from __future__ import annotations
 
 import argparse
-import csv
-import os
 import statistics
 import sys
 import time
@@ -37,7 +35,7 @@ from pathlib import Path
 
 import numpy as np
 
-from collector_throughput import TASKS, make_goal_env, make_hacx_agent  # pins threads to 1
+from collector_throughput import TASKS, _load, make_goal_env, make_hacx_agent, write_csv  # pins threads to 1
 from hacx_torchrl import HierarchicalCollector, split_batch
 
 RESULTS = Path(__file__).resolve().parent / "results"
@@ -101,8 +99,7 @@ def main() -> None:
         parser.error(f"--warmup must be >= 0, got {args.warmup}")
 
     t_start = time.perf_counter()
-    load = lambda: " / ".join(f"{x:.2f}" for x in os.getloadavg())  # noqa: E731
-    print(f"# {time.strftime('%Y-%m-%d %H:%M')}  {' '.join(sys.argv)}; load average before {load()}", flush=True)
+    print(f"# {time.strftime('%Y-%m-%d %H:%M')}  {' '.join(sys.argv)}; load average before {_load()}", flush=True)
     rng = np.random.default_rng(args.seed)
     rows, summaries = [], []
     for task in args.tasks:
@@ -130,12 +127,8 @@ def main() -> None:
     for r_in, r_sh in zip(rows[::2], rows[1::2]):
         batches = r_in["episodes"] // (WORKERS * r_in["k"])
         print(f"| {r_in['task']} | {r_in['k']} | {batches} | {r_in['wait_share']:.3f} | {r_sh['wait_share']:.3f} |")
-    args.out.parent.mkdir(parents=True, exist_ok=True)
-    with open(args.out, "w", newline="") as f:
-        writer = csv.DictWriter(f, fieldnames=list(rows[0]))
-        writer.writeheader()
-        writer.writerows(rows)
-    print(f"wrote {args.out}\n# done in {time.perf_counter() - t_start:.0f} s; load average after {load()}")
+    write_csv(args.out, rows)
+    print(f"# done in {time.perf_counter() - t_start:.0f} s; load average after {_load()}")
 
 
 if __name__ == "__main__":

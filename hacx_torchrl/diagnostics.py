@@ -103,7 +103,17 @@ def actor_saturation(agent: Hierarchy, index: int, batch: TensorDictBase, *, tol
     return float((edge <= tol * half).float().mean())
 
 
-@torch.no_grad()
+def _greedy_subgoals(agent: Hierarchy, index: int, batch: TensorDictBase, caller: str) -> tuple[np.ndarray, ...]:
+    """The batch's states projected onto the subgoal space and level ``index``'s greedy subgoals there."""
+    _check_index(agent, index)
+    if index == 0:
+        raise ValueError(f"{caller}: level 0's actions are primitive actions, not subgoals; need a level >= 1")
+    at = agent.task_spec.project_subgoal(batch.get("observation").numpy().astype(np.float64))
+    with torch.no_grad():
+        greedy = agent.levels[index].actor.module(*_inputs(batch, False)).numpy().astype(np.float64)
+    return at, greedy
+
+
 def subgoal_distance(agent: Hierarchy, index: int, batch: TensorDictBase) -> dict[str, float]:
     """How far level ``index``'s subgoals lie from where they are set (``index`` >= 1).
 
@@ -115,13 +125,9 @@ def subgoal_distance(agent: Hierarchy, index: int, batch: TensorDictBase) -> dic
     H times its lower level's but whose subgoals do not grow with it spends its horizon
     without covering distance.
     """
-    _check_index(agent, index)
-    if index == 0:
-        raise ValueError("subgoal_distance: level 0's actions are primitive actions, not subgoals")
-    space, project = agent.task_spec.subgoal, agent.task_spec.project_subgoal
+    space = agent.task_spec.subgoal
     dims = [i for i, n in enumerate(space.names) if n in ("x", "y")] or list(range(space.dim))
-    at = project(batch.get("observation").numpy().astype(np.float64))[:, dims]
-    greedy = agent.levels[index].actor.module(*_inputs(batch, False)).numpy()[:, dims]
+    at, greedy = (x[:, dims] for x in _greedy_subgoals(agent, index, batch, "subgoal_distance"))
     d_greedy = np.linalg.norm(greedy - at, axis=-1)
     ha = (batch.get("transition_type") == int(TransitionType.HINDSIGHT_ACTION)).numpy().reshape(-1)
     d_achieved = np.linalg.norm(batch.get("action").numpy()[:, dims] - at, axis=-1)[ha]
@@ -129,7 +135,6 @@ def subgoal_distance(agent: Hierarchy, index: int, batch: TensorDictBase) -> dic
             "greedy": float(np.median(d_greedy)), "greedy_p90": float(np.quantile(d_greedy, 0.9))}
 
 
-@torch.no_grad()
 def subgoal_walls(agent: Hierarchy, index: int, batch: TensorDictBase, layout: layouts.Layout, *,
                   points: int = 41) -> dict[str, float]:
     """How often level ``index``'s greedy subgoals (``index`` >= 1) are out of a straight reach.
@@ -139,11 +144,9 @@ def subgoal_walls(agent: Hierarchy, index: int, batch: TensorDictBase, layout: l
     at ``points`` evenly spaced points), the ones a level below that heads straight for its
     subgoal cannot reach.
     """
-    _check_index(agent, index)
-    if index == 0 or points < 2:
-        raise ValueError(f"subgoal_walls: need a level >= 1 and points >= 2, got {index} and {points}")
-    at = agent.task_spec.project_subgoal(batch.get("observation").numpy().astype(np.float64))[:, :2]
-    goal = agent.levels[index].actor.module(*_inputs(batch, False)).numpy()[:, :2].astype(np.float64)
+    if points < 2:
+        raise ValueError(f"subgoal_walls: need points >= 2, got {points}")
+    at, goal = (x[:, :2] for x in _greedy_subgoals(agent, index, batch, "subgoal_walls"))
     t = np.linspace(0.0, 1.0, points)[None, :, None]
     free = layout.is_free(at[:, None, :] + t * (goal - at)[:, None, :])  # [rows, points]
     return {"inside": float((~free[:, -1]).mean()), "blocked": float((~free.all(axis=1)).mean())}

@@ -29,12 +29,12 @@ from hacx_torchrl import defaults as D
 
 LAYOUTS = {"spiral_maze": layouts.spiral_maze, "four_rooms": layouts.four_rooms, "open_field": layouts.open_field}
 FRINGE = 10.0  # m of corridor before the frontier that count as the fringe
+CELL = 0.5  # m: the corridor cells the visits are drawn from
 
 
 def measure(layout, *, update_steps, epsilon, phases, points, decay, frontier, advance, frontier_max, seed):
     """One curriculum on the visitation model; a row per phase."""
-    cell = 0.5
-    centres, d = layouts.corridor_cells(layout, cell=cell)
+    centres, d = layouts.corridor_cells(layout, cell=CELL)
     rng = np.random.default_rng(seed)
     rnd = RNDCurriculum(input_low=layout.low, input_high=layout.high, update_steps=update_steps, epsilon=epsilon,
                         seed=seed)
@@ -44,7 +44,7 @@ def measure(layout, *, update_steps, epsilon, phases, points, decay, frontier, a
         edge = min(frontier_max, frontier + advance * phase)
         weight = np.where(d <= edge, np.exp(-d / decay), 0.0)
         idx = rng.choice(len(d), points, p=weight / weight.sum())
-        visits = centres[idx] + rng.uniform(-cell / 2, cell / 2, (points, 2))
+        visits = centres[idx] + rng.uniform(-CELL / 2, CELL / 2, (points, 2))
         rnd.record(torch.as_tensor(visits, dtype=torch.float32))
         rnd.update()
         new = rnd.is_new(grid_points).numpy()

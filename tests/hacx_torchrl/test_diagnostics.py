@@ -25,6 +25,14 @@ def line_agent(levels=2, **kw):
     return Hierarchy(cfg, line_spec())
 
 
+def constant_actor(level, output_bias) -> None:
+    """Zero the actor's last layer and set its bias: the same pre-tanh output for every input."""
+    last = list(level.actor.module.net.modules())[-1]
+    with torch.no_grad():
+        last.weight.zero_()
+        last.bias.copy_(torch.as_tensor(output_bias, dtype=last.bias.dtype).expand_as(last.bias))
+
+
 def rows(obs, goal, reward, ttype):
     n = len(obs)
     col = lambda v: torch.tensor(v, dtype=torch.float32).reshape(n, 1)  # noqa: E731
@@ -54,13 +62,9 @@ def test_a_bottom_level_that_never_moves_has_every_hindsight_goal_met_at_start()
 def test_actor_saturation_at_the_bounds_and_in_the_middle():
     agent = line_agent()
     batch = rows(obs=np.linspace(-2, 2, 8), goal=[1.0] * 8, reward=[-1] * 8, ttype=[HA] * 8)
-    last = list(agent.levels[0].actor.module.net.modules())[-1]
-    with torch.no_grad():
-        last.weight.zero_()
-        last.bias.fill_(20.0)  # tanh(20) = 1: at the upper bound everywhere
+    constant_actor(agent.levels[0], 20.0)  # tanh(20) = 1: at the upper bound everywhere
     assert actor_saturation(agent, 0, batch) == 1.0
-    with torch.no_grad():
-        last.bias.zero_()  # tanh(0) = 0: the middle of [-1, 1]
+    constant_actor(agent.levels[0], 0.0)  # tanh(0) = 0: the middle of [-1, 1]
     assert actor_saturation(agent, 0, batch) == 0.0
     with pytest.raises(ValueError, match="tol"):
         actor_saturation(agent, 0, batch, tol=0)
@@ -91,15 +95,11 @@ def test_q_action_spread_is_zero_for_an_action_blind_critic():
 def test_greedy_reach_on_the_point():
     env = GoalEnv(hacx_envs.load("point", "reacher", task_kwargs={"random": 0}))
     agent = Hierarchy(preset("hac", levels=2, horizon=10), env.hierarchy_spec)
-    last = list(agent.levels[0].actor.module.net.modules())[-1]
-    with torch.no_grad():
-        last.weight.zero_()
-        last.bias.zero_()  # zero force: the point stays where it starts
+    constant_actor(agent.levels[0], 0.0)  # zero force: the point stays where it starts
     still = greedy_reach(env, agent, [(3.0, 0.0)])[0]
     assert still["start_distance"] == pytest.approx(3.0)
     assert still["progress"] == pytest.approx(0.0, abs=1e-9) and still["reached"] == 0.0
-    with torch.no_grad():
-        last.bias.copy_(torch.tensor([20.0, 0.0]))  # full force along +x
+    constant_actor(agent.levels[0], [20.0, 0.0])  # full force along +x
     east, west = greedy_reach(env, agent, [(3.0, 0.0), (-3.0, 0.0)], max_actions=2)
     assert east["progress"] > 1.0 and west["progress"] < -1.0  # ~1 m per action (docs/envs.md)
     assert greedy_reach(env, agent, [(1.0, 0.0)], trials=2)[0]["reached"] == 1.0
@@ -111,10 +111,7 @@ def test_greedy_reach_on_the_point():
 def test_walking_speed_of_a_point_pushed_along_x(speed):
     env = GoalEnv(hacx_envs.load("point", "open_field", task_kwargs={"random": 0, "speed": speed}))
     agent = Hierarchy(preset("hac", levels=2, horizon=10), env.hierarchy_spec)
-    last = list(agent.levels[0].actor.module.net.modules())[-1]
-    with torch.no_grad():
-        last.weight.zero_()
-        last.bias.copy_(torch.tensor([20.0, 0.0]))  # full force along +x whatever the subgoal
+    constant_actor(agent.levels[0], [20.0, 0.0])  # full force along +x whatever the subgoal
     east, north, west, south = walking_speed(env, agent, 4, actions=12, warmup=4)
     assert [d["heading"] for d in (east, north, west, south)] == [0.0, 90.0, 180.0, 270.0]
     # at top speed the point covers `speed` m per action along x (docs/envs.md), none along y
@@ -130,10 +127,7 @@ def test_path_reach_tests_goals_along_the_path_and_evaluate_cycles_them():
     env = GoalEnv(hacx_envs.load("point", "four_rooms", task_kwargs={"random": 0}))
     agent = Hierarchy(preset("hac", levels=2, horizon=5), env.hierarchy_spec)
     for lvl in agent.levels:
-        last = list(lvl.actor.module.net.modules())[-1]
-        with torch.no_grad():
-            last.weight.zero_()
-            last.bias.zero_()  # level 0: zero force, the point stays in the start region
+        constant_actor(lvl, 0.0)  # level 0: zero force, the point stays in the start region
     col = HierarchicalCollector(env, agent, frames_per_batch=1, max_frames_per_traj=20)
     seen = []
     col.on_step = lambda c: seen.append(tuple(c.goal_env.base_env.task.goal)) if c._steps == 1 else None
@@ -179,10 +173,7 @@ def test_subgoal_distance_of_hindsight_subgoals_and_of_the_actors_own():
     # states 0, 1, 2, 4 with stored subgoals 1.5, 0, 5, 4: hindsight-action rows 0 and 2 give 1.5 and 3
     batch = rows(obs=[0, 1, 2, 4], goal=[3.0] * 4, reward=[-1] * 4, ttype=[HA, HG, HA, HG])
     batch.set("action", torch.tensor([[1.5], [0.0], [5.0], [4.0]]))
-    last = list(agent.levels[1].actor.module.net.modules())[-1]
-    with torch.no_grad():
-        last.weight.zero_()
-        last.bias.fill_(20.0)  # tanh(20) = 1: every subgoal at the upper bound, 10
+    constant_actor(agent.levels[1], 20.0)  # tanh(20) = 1: every subgoal at the upper bound, 10
     out = subgoal_distance(agent, 1, batch)
     assert out["achieved"] == pytest.approx(2.25)  # median of 1.5 and 3
     assert out["greedy"] == pytest.approx(np.median([10, 9, 8, 6]), abs=1e-4)
@@ -196,10 +187,7 @@ def test_subgoal_walls_counts_subgoals_inside_and_behind_a_wall():
 
     env = GoalEnv(hacx_envs.load("point", "four_rooms", task_kwargs={"random": 0}))
     agent = Hierarchy(preset("hac", levels=2, horizon=5), env.hierarchy_spec)
-    last = list(agent.levels[1].actor.module.net.modules())[-1]
-    with torch.no_grad():
-        last.weight.zero_()
-        last.bias.zero_()  # every subgoal at the centre of level 1's bounds, whatever the state
+    constant_actor(agent.levels[1], 0.0)  # every subgoal at the centre of level 1's bounds, whatever the state
     n, dim = 4, env.hierarchy_spec.state_dim
     obs = torch.zeros(n, dim)
     obs[:, 0] = torch.tensor([-6.0, -4.0, 4.0, 6.0])  # x of the point's state; y = 0
