@@ -18,7 +18,12 @@ __all__ = ["load_runs", "plot_learning_curves", "plot_rnd_maps", "render_episode
 
 
 def load_runs(run_dirs: Sequence[str]) -> pd.DataFrame:
-    """Evaluation rows of every run, with its ``method``, ``task``, ``walker`` and ``seed``."""
+    """Evaluation rows of every run, with its ``method``, ``task``, ``walker``, ``seed`` and ``label``.
+
+    ``label`` is the curve a run belongs to: its method, or ``"<method> (<experiment>)"``
+    where the same method comes from several experiments (run folders laid out as
+    ``<experiment>/<method>/seed_<n>``), e.g. HACx with and without an option.
+    """
     frames = []
     for d in run_dirs:
         with open(os.path.join(d, "config.json")) as f:
@@ -28,24 +33,28 @@ def load_runs(run_dirs: Sequence[str]) -> pd.DataFrame:
         for key in ("method", "task", "walker", "seed"):
             df[key] = cfg.get(key)
         df["run"] = d
+        df["experiment"] = os.path.basename(os.path.dirname(os.path.dirname(os.path.abspath(d))))
         frames.append(df)
-    return pd.concat(frames, ignore_index=True)
+    df = pd.concat(frames, ignore_index=True)
+    several = df.groupby("method")["experiment"].transform("nunique") > 1
+    df["label"] = df["method"].where(~several, df["method"] + " (" + df["experiment"] + ")")
+    return df
 
 
 def plot_learning_curves(run_dirs: Sequence[str], path: str, x: str = "episode",
                          reference: dict[str, tuple[Sequence[float], Sequence[float]]] | None = None) -> str:
-    """Mean +- 1 std over seeds per method of the average closest distance and the success rate.
+    """Mean +- 1 std over seeds per curve (``load_runs``' label) of the average closest distance and the success rate.
 
     ``reference``: label -> (episodes, success rates) of published curves (e.g. HAC's own
     log), drawn as dashed lines with markers on the success panel.
     """
     df = load_runs(run_dirs)
     fig, axes = plt.subplots(1, 2, figsize=(10, 3.8))
-    for method, g in df.groupby("method"):
+    for label, g in df.groupby("label"):
         stats = g.groupby(x)[["closest_distance", "success"]].agg(["mean", "std"]).fillna(0.0)
         for ax, col in zip(axes, ("closest_distance", "success")):
             m, s = stats[(col, "mean")], stats[(col, "std")]
-            ax.plot(stats.index, m, label=f"{method} (n={g['seed'].nunique()})")
+            ax.plot(stats.index, m, label=f"{label} (n={g['seed'].nunique()})")
             ax.fill_between(stats.index, m - s, m + s, alpha=0.25)
     for label, (episodes, success) in (reference or {}).items():
         axes[1].plot(episodes, success, "k--o", ms=4, lw=1, label=label)

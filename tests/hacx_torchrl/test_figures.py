@@ -54,3 +54,23 @@ def test_plot_learning_curves_overlays_a_published_curve(tmp_path):
     plain = plot_learning_curves(dirs, str(tmp_path / "plain.png"))
     ref = plot_learning_curves(dirs, str(tmp_path / "ref.png"), reference={"HAC's log": ([0, 100], [0.0, 0.5])})
     assert os.path.getsize(plain) > 1000 and open(plain, "rb").read() != open(ref, "rb").read()
+
+
+def test_load_runs_labels_a_method_by_experiment_only_where_it_comes_from_several(tmp_path):
+    import json
+
+    import pandas as pd
+
+    from hacx_torchrl.figures import load_runs
+
+    def run(experiment, method, seed):
+        d = tmp_path / experiment / method / f"seed_{seed}"
+        d.mkdir(parents=True)
+        (d / "config.json").write_text(json.dumps({"method": method, "task": "spiral_maze", "walker": "point", "seed": seed}))
+        pd.DataFrame({"episode": [0], "kind": ["eval"], "success": [0.0], "closest_distance": [9.0]}).to_csv(d / "log.csv")
+        return str(d)
+
+    dirs = [run("spiral", "hac", 0), run("spiral", "hacx", 0), run("spiral_linear", "hacx", 0), run("spiral_linear", "hacx", 1)]
+    labels = load_runs(dirs).groupby("run")["label"].first()
+    assert [labels[d] for d in dirs] == ["hac", "hacx (spiral)", "hacx (spiral_linear)", "hacx (spiral_linear)"]
+    assert set(load_runs(dirs[:2])["label"]) == {"hac", "hacx"}  # one experiment per method: plain method names
