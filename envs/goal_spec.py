@@ -49,6 +49,15 @@ class GoalSpace:
         """Boolean array (broadcast over leading dims): is ``goal`` reached by ``projected``?"""
         return np.all(np.abs(np.asarray(goal) - np.asarray(projected)) <= self.threshold, axis=-1)
 
+    @property
+    def scale(self) -> np.ndarray:
+        """Per dimension ``max(|low|, |high|, 1)``: what divides a goal to bring it into [-1, 1].
+
+        Never below 1, so that scaling only shrinks large coordinates (a 450 m field's
+        +-225 m) and leaves small ones (velocities, heights) as they are.
+        """
+        return np.maximum(np.maximum(np.abs(self.low), np.abs(self.high)), 1.0)
+
 
 @dataclasses.dataclass(frozen=True)
 class HierarchySpec:
@@ -84,3 +93,19 @@ class HierarchySpec:
     @property
     def action_dim(self) -> int:
         return int(self.action_low.shape[0])
+
+    def state_scale(self) -> np.ndarray:
+        """Per state dimension: the subgoal space's ``scale`` where the subgoal copies that
+        dimension (a position, a velocity), else 1.
+
+        Found by projecting unit states: a state dimension ``j`` is copied into subgoal
+        dimension ``d`` when ``project_subgoal`` maps the unit vector ``e_j`` to ``e_d``.
+        """
+        eye = np.eye(self.state_dim)
+        moved = self.project_subgoal(eye) - self.project_subgoal(np.zeros((1, self.state_dim)))
+        scale = np.ones(self.state_dim)
+        for d in range(self.subgoal.dim):
+            copies = np.flatnonzero(np.isclose(moved[:, d], 1.0) & np.isclose(np.abs(moved).sum(1), 1.0))
+            if copies.size == 1 and np.isclose(np.abs(moved[:, d]).sum(), 1.0):
+                scale[copies[0]] = self.subgoal.scale[d]
+        return scale

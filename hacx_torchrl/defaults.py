@@ -46,6 +46,13 @@ EXPLORE_CRITICS = ("sigmoid", "linear")
 # get no gradient (measured: docs/results.md "pi_e's critic at the floor"). linear: -q_init +
 # MLP(.), targets still clipped to [-H, 0].
 EXPLORE_CRITIC = "sigmoid"
+# The networks' inputs. raw: HAC's (states and goals as they are). bounds: every coordinate
+# that a goal space bounds (positions, subgoal velocities) divided by max(|low|, |high|, 1),
+# so a 450 m field's +-225 m enter as +-1. Measured (docs/results.md, "Level 0 on the 450 m
+# open field"): with raw inputs the slow-point open field's level-0 critic had pre-sigmoid
+# outputs of -630 (median) after 1,000 episodes, Q ~ 0 on 97 % of its rows, no gradient.
+INPUT_SCALES = ("raw", "bounds")
+INPUT_SCALE = "raw"
 RND_EPSILON = 0.5  # this project: novelty threshold, in units of the target codes' spread (RNDCurriculum)
 RND_UPDATE_STEPS = 500  # this project: Adam steps of the end-of-phase "large update" (the paper gives no size)
 

@@ -24,7 +24,7 @@ from hacx_torchrl.transition import TransitionType
 
 __all__ = ["level_goal_space", "hindsight_goal_stats", "actor_saturation", "q_action_spread", "greedy_reach",
            "walking_speed", "path_reach", "visited_frontier", "subgoal_distance",
-           "subgoal_walls"]
+           "subgoal_walls", "critic_saturation"]
 
 
 def _check_index(agent: Hierarchy, index: int) -> None:
@@ -101,6 +101,27 @@ def actor_saturation(agent: Hierarchy, index: int, batch: TensorDictBase, *, tol
     half = (level.action_high - level.action_low) / 2
     edge = torch.minimum(action - level.action_low, level.action_high - action)
     return float((edge <= tol * half).float().mean())
+
+
+@torch.no_grad()
+def critic_saturation(agent: Hierarchy, index: int, batch: TensorDictBase, *, bound: float = 8.0,
+                      explore: bool = False) -> dict[str, float]:
+    """Where level ``index``'s sigmoid critic ``-H * sigmoid(z + q_offset)`` sits, at the batch's stored actions.
+
+    ``saturated``: share of rows with ``|z + q_offset| > bound`` (8: the sigmoid's slope is
+    below 3.4e-4 there, so neither the critic nor the actor gets a gradient); ``z_median``:
+    the median of ``z + q_offset``. A linear critic (``output="linear"``) has no sigmoid:
+    both are NaN.
+    """
+    _check_index(agent, index)
+    critic = _pick(agent.levels[index], explore, "explore_critic", "critic").module
+    if critic.output != "sigmoid":
+        return {"saturated": float("nan"), "z_median": float("nan")}
+    x = torch.cat([*_inputs(batch, explore), batch.get("action")], -1)
+    if critic.in_scale is not None:
+        x = x / critic.in_scale
+    z = (critic.net(x) + critic.q_offset).squeeze(-1)
+    return {"saturated": float((z.abs() > bound).float().mean()), "z_median": float(z.median())}
 
 
 def _greedy_subgoals(agent: Hierarchy, index: int, batch: TensorDictBase, caller: str) -> tuple[np.ndarray, ...]:

@@ -6,6 +6,7 @@ import dataclasses
 import math
 from typing import Literal, Sequence
 
+import numpy as np
 import torch
 from tensordict import TensorDictBase
 from tensordict.nn import TensorDictModuleBase
@@ -42,6 +43,9 @@ class HierarchyConfig:
         tau: probability that an episode's top level acts with pi_e (HACx: 0.6).
         explore_critic: pi_e's critic output, ``"sigmoid"`` (HAC's, the default) or
             ``"linear"`` (:class:`~hacx_torchrl.level.BoundedCritic`; this project's option).
+        input_scale: the networks' inputs, ``"raw"`` (HAC's) or ``"bounds"`` (coordinates
+            divided by their goal space's ``scale``: ``HierarchySpec.state_scale``,
+            ``GoalSpace.scale``; this project's option).
         hidden: hidden layer sizes of every actor and critic (HAC: 3x64).
         gamma: discount (HAC: 0.98).
         q_bound: critic bound per level; ``None`` means H (HAC). A one-level agent
@@ -59,6 +63,7 @@ class HierarchyConfig:
     exploration: ExplorationKind | Sequence[ExplorationKind] = "none"
     tau: float = D.TAU
     explore_critic: str = D.EXPLORE_CRITIC
+    input_scale: str = D.INPUT_SCALE
     hidden: Sequence[int] = D.HIDDEN
     gamma: float = D.GAMMA
     q_bound: float | Sequence[float] | None = None
@@ -92,6 +97,9 @@ class HierarchyConfig:
         if self.explore_critic not in D.EXPLORE_CRITICS:
             raise ValueError(f"HierarchyConfig.explore_critic: allowed values are {D.EXPLORE_CRITICS}, "
                              f"got {self.explore_critic!r}")
+        if self.input_scale not in D.INPUT_SCALES:
+            raise ValueError(f"HierarchyConfig.input_scale: allowed values are {D.INPUT_SCALES}, "
+                             f"got {self.input_scale!r}")
         for name in ("random_action_prob", "subgoal_test_prob", "tau", "eta"):
             v = getattr(self, name)
             if not _is_real(v) or not 0.0 <= v <= 1.0:
@@ -193,6 +201,10 @@ class Hierarchy(TensorDictModuleBase):
             goal_dim = spec.end_goal.dim if i == k - 1 else spec.subgoal.dim
             low, high = (spec.action_low, spec.action_high) if i == 0 else (spec.subgoal.low, spec.subgoal.high)
             q_bound = qb[i] if qb[i] is not None else (1.0 / (1.0 - config.gamma) if k == 1 else horizons[i])
+            goal_space = spec.end_goal if i == k - 1 else spec.subgoal
+            scale = None
+            if config.input_scale == "bounds":
+                scale = (spec.state_scale(), goal_space.scale, np.ones(len(low)) if i == 0 else spec.subgoal.scale)
             levels.append(
                 Level(
                     i,
@@ -207,6 +219,7 @@ class Hierarchy(TensorDictModuleBase):
                     q_bound=q_bound,
                     explore=kinds[i] == "rnd",
                     explore_critic=config.explore_critic,
+                    input_scale=scale,
                 )
             )
         self.levels = nn.ModuleList(levels)

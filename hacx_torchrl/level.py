@@ -14,6 +14,18 @@ from torchrl.modules import MLP
 __all__ = ["GoalActor", "BoundedCritic", "Level"]
 
 
+def _input_scale(module: nn.Module, in_features: int, input_scale) -> None:
+    # A fixed divisor of the network's input (not trained, not saved: it comes from the
+    # task's bounds); None keeps HAC's raw input.
+    if input_scale is None:
+        module.in_scale = None
+        return
+    scale = torch.as_tensor(np.asarray(input_scale, dtype=np.float32)).reshape(-1)
+    if scale.numel() != in_features or not bool((scale > 0).all()):
+        raise ValueError(f"{type(module).__name__}: input_scale needs {in_features} values > 0, got {scale.tolist()}")
+    module.register_buffer("in_scale", scale, persistent=False)
+
+
 def _mlp(in_features: int, out_features: int, hidden: Sequence[int]) -> MLP:
     net = MLP(
         in_features=in_features,
@@ -29,9 +41,11 @@ def _mlp(in_features: int, out_features: int, hidden: Sequence[int]) -> MLP:
 
 
 class GoalActor(nn.Module):
-    """Deterministic actor ``a = tanh(MLP([s, g])) * half_range + offset``.
+    """Deterministic actor ``a = tanh(MLP([s, g] / input_scale)) * half_range + offset``.
 
     With ``goal_dim=0`` the goal input is dropped (HACx's exploration policy pi_e).
+    ``input_scale`` (one value per input, optional) divides the input: HAC feeds raw
+    states (None, the default).
 
     Examples:
         >>> import torch
@@ -47,6 +61,8 @@ class GoalActor(nn.Module):
         action_low: Sequence[float] | np.ndarray,
         action_high: Sequence[float] | np.ndarray,
         hidden: Sequence[int] = (64, 64, 64),
+        *,
+        input_scale: Sequence[float] | np.ndarray | None = None,
     ) -> None:
         super().__init__()
         low = torch.as_tensor(np.asarray(action_low, dtype=np.float32))
@@ -57,9 +73,12 @@ class GoalActor(nn.Module):
         self.register_buffer("half_range", (high - low) / 2)
         self.register_buffer("offset", (high + low) / 2)
         self.net = _mlp(obs_dim + goal_dim, self.action_dim, hidden)
+        _input_scale(self, obs_dim + goal_dim, input_scale)
 
     def forward(self, observation: torch.Tensor, goal: torch.Tensor | None = None) -> torch.Tensor:
         x = observation if self.goal_dim == 0 else torch.cat([observation, goal], -1)
+        if self.in_scale is not None:
+            x = x / self.in_scale
         return torch.tanh(self.net(x)) * self.half_range + self.offset
 
     def numpy_snapshot(self) -> "_NumpyActor":
@@ -81,10 +100,14 @@ class _NumpyActor:
             ]
             self.half_range = actor.half_range.cpu().double().numpy().copy()
             self.offset = actor.offset.cpu().double().numpy().copy()
+            scale = actor.in_scale
+            self.in_scale = None if scale is None else scale.cpu().double().numpy().copy()
         self.goal_dim = actor.goal_dim
 
     def __call__(self, observation: np.ndarray, goal: np.ndarray | None) -> np.ndarray:
         x = observation if self.goal_dim == 0 else np.concatenate([observation, goal], -1)
+        if self.in_scale is not None:
+            x = x / self.in_scale
         *hidden, (w, b) = self.layers
         for hw, hb in hidden:
             x = np.maximum(x @ hw + hb, 0.0)
@@ -98,6 +121,7 @@ class BoundedCritic(nn.Module):
     ``-q_init`` (HAC: 0.067) everywhere. With ``goal_dim=0`` there is no goal input.
     ``output="linear"`` drops the sigmoid: ``-q_init + MLP(...)``, unbounded, its gradient
     alive at the floor (the loss still clips the targets to ``[-q_bound, 0]``).
+    ``input_scale`` divides ``[s, g, a]`` as in :class:`GoalActor`.
 
     Examples:
         >>> import torch
@@ -116,6 +140,8 @@ class BoundedCritic(nn.Module):
         hidden: Sequence[int] = (64, 64, 64),
         q_init: float = 0.067,
         output: str = "sigmoid",
+        *,
+        input_scale: Sequence[float] | np.ndarray | None = None,
     ) -> None:
         super().__init__()
         if q_bound <= q_init:
@@ -126,10 +152,13 @@ class BoundedCritic(nn.Module):
         self.q_bound = float(q_bound)
         self.q_offset = -math.log(q_bound / q_init - 1.0)
         self.net = _mlp(obs_dim + goal_dim + action_dim, 1, hidden)
+        _input_scale(self, obs_dim + goal_dim + action_dim, input_scale)
 
     def forward(self, observation: torch.Tensor, *inputs: torch.Tensor) -> torch.Tensor:
         # inputs = (goal, action) or (action,) when goal_dim == 0
         x = torch.cat([observation, *inputs], -1)
+        if self.in_scale is not None:
+            x = x / self.in_scale
         if self.output == "linear":
             return self.net(x) - self.q_init
         return -self.q_bound * torch.sigmoid(self.net(x) + self.q_offset)
@@ -162,6 +191,8 @@ class Level(nn.Module):
         explore: whether to add HACx's exploration head.
         explore_critic: its critic's output, ``"sigmoid"`` (HAC's bounded critic) or
             ``"linear"`` (see :class:`BoundedCritic`).
+        input_scale: ``(state, goal, action)`` divisors of the networks' inputs (one array
+            each; see :class:`GoalActor`), or None for HAC's raw inputs.
 
     Examples:
         >>> import torch
@@ -187,6 +218,7 @@ class Level(nn.Module):
         q_bound: float | None = None,
         explore: bool = False,
         explore_critic: str = "sigmoid",
+        input_scale: tuple[Sequence[float], Sequence[float], Sequence[float]] | None = None,
     ) -> None:
         super().__init__()
         if horizon < 1:
@@ -203,13 +235,18 @@ class Level(nn.Module):
         self.register_buffer("action_high", torch.as_tensor(np.asarray(action_high, dtype=np.float32)))
         adim = int(self.action_low.numel())
         self.action_dim = adim
+        s_in, g_in, a_in = (None, None, None) if input_scale is None else input_scale
+
+        def scale(*parts):  # each network's divisor: its inputs' parts, in input order
+            return None if input_scale is None else np.concatenate([np.asarray(p, dtype=np.float64).reshape(-1) for p in parts])
+
         self.actor = TensorDictModule(
-            GoalActor(obs_dim, goal_dim, action_low, action_high, hidden),
+            GoalActor(obs_dim, goal_dim, action_low, action_high, hidden, input_scale=scale(s_in, g_in)),
             in_keys=["observation", "goal"],
             out_keys=["action"],
         )
         self.critic = TensorDictModule(
-            BoundedCritic(obs_dim, goal_dim, adim, self.q_bound, hidden),
+            BoundedCritic(obs_dim, goal_dim, adim, self.q_bound, hidden, input_scale=scale(s_in, g_in, a_in)),
             in_keys=["observation", "goal", "action"],
             out_keys=["state_action_value"],
         )
@@ -217,12 +254,13 @@ class Level(nn.Module):
         self.explore_critic: TensorDictModule | None = None
         if explore:
             self.explore_actor = TensorDictModule(
-                GoalActor(obs_dim, 0, action_low, action_high, hidden),
+                GoalActor(obs_dim, 0, action_low, action_high, hidden, input_scale=scale(s_in)),
                 in_keys=["observation"],
                 out_keys=["action"],
             )
             self.explore_critic = TensorDictModule(
-                BoundedCritic(obs_dim, 0, adim, self.q_bound, hidden, output=explore_critic),
+                BoundedCritic(obs_dim, 0, adim, self.q_bound, hidden, output=explore_critic,
+                              input_scale=scale(s_in, a_in)),
                 in_keys=["observation", "action"],
                 out_keys=["state_action_value"],
             )

@@ -103,6 +103,9 @@ class RunConfig:
     explore_critic: str = _field(D.EXPLORE_CRITIC, "HACx/rnd: pi_e's critic output: sigmoid (HAC's bounded critic; "
                                  "it saturates at -H when no row reaches a new state) or linear (targets still "
                                  "clipped to [-H, 0])", choices=D.EXPLORE_CRITICS)
+    input_scale: str = _field(D.INPUT_SCALE, "the networks' inputs: raw (HAC's) or bounds (positions and other "
+                              "bounded coordinates divided by max(|low|, |high|, 1) of their goal space; for large "
+                              "fields, where raw inputs saturated the critics)", choices=D.INPUT_SCALES)
     checkpoint_every: int = _field(D.CHECKPOINT_EVERY, "training episodes between checkpoints (0: only at the end)",
                                    low=0)
 

@@ -19,7 +19,7 @@ import logging
 
 import torch
 
-from hacx_torchrl.diagnostics import (actor_saturation, greedy_reach, hindsight_goal_stats, path_reach,
+from hacx_torchrl.diagnostics import (actor_saturation, critic_saturation, greedy_reach, hindsight_goal_stats, path_reach,
                                       q_action_spread, subgoal_distance, subgoal_walls,
                                       visited_frontier)
 from hacx_torchrl.experiment import open_run
@@ -64,8 +64,9 @@ if __name__ == "__main__":
         raise SystemExit(0)
     # Q over uniform random actions (mean; std over the actions) and at the actor's own action (greedy);
     # subgoal distance (m): where the level below got (hindsight-action rows) / the actor's own subgoals
+    # critic saturated: share of rows whose pre-sigmoid output is beyond +-8 (no gradient), and its median
     print("level  rows      HG share  HG reached  HG met at start  actor at bound  Q random  Q std over actions  "
-          "Q greedy  subgoal distance achieved / greedy (p90)")
+          "Q greedy  critic saturated (z median)  subgoal distance achieved / greedy (p90)")
     walls = []
     for i, rb in enumerate(trainer.buffers):
         if len(rb) == 0:
@@ -74,11 +75,12 @@ if __name__ == "__main__":
         batch = rb.sample(min(len(rb), args.samples))
         hg = hindsight_goal_stats(agent, i, batch)
         q = q_action_spread(agent, i, batch)
+        sat = critic_saturation(agent, i, batch)
         sub = "-" if i == 0 else "{achieved:.2f} / {greedy:.2f} ({greedy_p90:.2f})".format(
             **subgoal_distance(agent, i, batch))
         print(f"{i:5d}  {len(rb):8d}  {hg['hindsight_goal_share']:8.2f}  {hg['reached_share']:10.2f}  "
               f"{hg['met_at_start_share']:15.2f}  {actor_saturation(agent, i, batch):14.2f}  {q['q_mean']:8.2f}  "
-              f"{q['q_action_std']:18.3f}  {q['q_greedy']:8.2f}  {sub}")
+              f"{q['q_action_std']:18.3f}  {q['q_greedy']:8.2f}  {sat['saturated']:16.2f} ({sat['z_median']:7.1f})  {sub}")
         if layout is not None and i > 0:
             w = subgoal_walls(agent, i, batch, layout)
             walls.append(f"level {i}: inside a wall {w['inside']:.2f}, behind one {w['blocked']:.2f}")

@@ -93,6 +93,21 @@ def test_point_projections_and_velocity_subgoals():
     assert hacx_envs.load("point", "four_rooms").task.hierarchy_spec.subgoal.dim == 2
 
 
+def test_state_scale_is_the_subgoal_bound_of_each_copied_dimension_and_1_elsewhere():
+    from hacx_envs.goal_spec import GoalSpace
+
+    assert GoalSpace([-0.5, 0.0, -225.0], [0.5, 30.0, 225.0], [1.0] * 3).scale.tolist() == [1.0, 30.0, 225.0]
+    field = hacx_envs.load("point", "open_field").task.hierarchy_spec
+    assert field.state_scale().tolist() == [225.0, 225.0, 1.0, 1.0]  # (x, y) copied into the subgoal; (vx, vy) not
+    spiral = hacx_envs.load("point", "spiral_maze", task_kwargs={"subgoal_velocity": True}).task.hierarchy_spec
+    assert spiral.state_scale().tolist() == [22.5, 22.5, 3.5, 3.5]
+    ant = hacx_envs.load("ant", "four_rooms").task.hierarchy_spec.state_scale()
+    expected = np.ones(29)
+    expected[[0, 1]] = 8.0  # torso (x, y): the rooms' +-8 m
+    expected[[15, 16]] = 3.0  # torso (vx, vy): the subgoal's velocity bound; z stays 1 (bound 1)
+    assert ant.tolist() == expected.tolist()
+
+
 def test_ant_subgoals_without_velocity():
     s = np.random.RandomState(2).uniform(-2, 2, size=(6, 29))
     s[0, 2] = 1.7  # z above the subgoal bound: clipped to 1, as HAC's projection

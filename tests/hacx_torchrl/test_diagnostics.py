@@ -11,7 +11,7 @@ import hacx_envs
 from hacx_envs import layouts
 from hacx_torchrl import GoalEnv, Hierarchy, HierarchyConfig, TransitionType, level_key, preset
 from hacx_torchrl import HierarchicalCollector
-from hacx_torchrl.diagnostics import (actor_saturation, greedy_reach, hindsight_goal_stats, path_reach,
+from hacx_torchrl.diagnostics import (actor_saturation, critic_saturation, greedy_reach, hindsight_goal_stats, path_reach,
                                       q_action_spread, subgoal_distance, subgoal_walls, visited_frontier,
                                       walking_speed)
 from test_collector import make
@@ -70,6 +70,28 @@ def test_actor_saturation_at_the_bounds_and_in_the_middle():
         actor_saturation(agent, 0, batch, tol=0)
     with pytest.raises(ValueError, match="level index"):
         actor_saturation(agent, 2, batch)
+
+
+def test_critic_saturation_reads_the_pre_sigmoid_output():
+    agent = line_agent()
+    batch = rows(obs=np.linspace(-2, 2, 8), goal=[1.0] * 8, reward=[-1] * 8, ttype=[HA] * 8)
+    critic = agent.levels[0].critic.module
+    last = list(critic.net.modules())[-1]
+    with torch.no_grad():
+        last.weight.zero_()
+        last.bias.fill_(0.0)  # z = q_offset: a fresh critic's -0.067, on the sigmoid's slope
+    out = critic_saturation(agent, 0, batch)
+    assert out["saturated"] == 0.0 and out["z_median"] == pytest.approx(critic.q_offset, abs=1e-5)
+    with torch.no_grad():
+        last.bias.fill_(-30.0 - critic.q_offset)  # z = -30: Q = -H * sigmoid(-30) ~ 0, no gradient
+    assert critic_saturation(agent, 0, batch) == {"saturated": 1.0, "z_median": pytest.approx(-30.0, abs=1e-4)}
+    with torch.no_grad():
+        last.weight[0, 0] = 1.0  # z now also depends on the first hidden unit: check against the forward pass
+    q = critic(batch.get("observation"), batch.get("goal"), batch.get("action")).squeeze(-1)
+    z = torch.logit(-q / critic.q_bound, eps=None)
+    assert critic_saturation(agent, 0, batch)["saturated"] == pytest.approx(float((z.abs() > 8).float().mean()))
+    linear = line_agent(levels=2, exploration=["none", "rnd"], explore_critic="linear")
+    assert np.isnan(critic_saturation(linear, 1, batch.exclude("goal"), explore=True)["saturated"])
 
 
 def test_q_action_spread_is_zero_for_an_action_blind_critic():

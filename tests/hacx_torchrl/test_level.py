@@ -33,6 +33,42 @@ def test_numpy_snapshot_matches_torch():
     np.testing.assert_allclose(fast, ref, rtol=1e-4, atol=1e-5)
 
 
+def test_input_scale_divides_the_input_in_torch_and_in_the_numpy_snapshot():
+    from hacx_torchrl.level import BoundedCritic
+
+    torch.manual_seed(0)
+    scale = np.array([200.0, 50.0, 1.0, 4.0, 2.0])
+    scaled = GoalActor(obs_dim=3, goal_dim=2, action_low=[-1] * 2, action_high=[1] * 2, input_scale=scale)
+    raw = GoalActor(obs_dim=3, goal_dim=2, action_low=[-1] * 2, action_high=[1] * 2)
+    raw.load_state_dict(scaled.state_dict())  # the divisor is not a saved weight: old checkpoints still load
+    with torch.no_grad():
+        first = next(m for m in raw.net.modules() if isinstance(m, torch.nn.Linear))
+        first.weight.div_(torch.as_tensor(scale, dtype=torch.float32))  # W (x / c) == (W / c) x
+    s, g = np.array([150.0, -30.0, 0.5]), np.array([8.0, -3.0])
+    ts, tg = torch.tensor(s, dtype=torch.float32), torch.tensor(g, dtype=torch.float32)
+    ref = raw(ts, tg).detach().numpy()
+    np.testing.assert_allclose(scaled(ts, tg).detach().numpy(), ref, rtol=1e-5, atol=1e-6)
+    np.testing.assert_allclose(scaled.numpy_snapshot()(s, g), ref, rtol=1e-4, atol=1e-5)
+    assert not np.allclose(GoalActor(3, 2, [-1] * 2, [1] * 2).numpy_snapshot()(s, g), ref)  # raw input differs
+    critic = BoundedCritic(3, 2, 2, q_bound=10, input_scale=np.r_[scale, 1.0, 1.0])
+    assert torch.equal(critic.in_scale, torch.tensor([200.0, 50.0, 1.0, 4.0, 2.0, 1.0, 1.0]))
+    with pytest.raises(ValueError, match="input_scale needs 5 values > 0"):
+        GoalActor(3, 2, [-1] * 2, [1] * 2, input_scale=[1.0] * 4)
+
+
+def test_hierarchy_input_scale_bounds_scales_every_network_by_the_task_bounds():
+    spec = hacx_envs.load("point", "open_field").task.hierarchy_spec  # a 450 m field: +-225 m
+    agent = Hierarchy(preset("hacx", levels=2, input_scale="bounds"), spec)
+    low, top = agent.levels
+    pos = [225.0, 225.0, 1.0, 1.0]
+    assert low.actor.module.in_scale.tolist() == pos + [225.0, 225.0]  # state, subgoal
+    assert low.critic.module.in_scale.tolist() == pos + [225.0, 225.0, 1.0, 1.0]  # + primitive action
+    assert top.critic.module.in_scale.tolist() == pos + [225.0, 225.0, 225.0, 225.0]  # + subgoal action
+    assert top.explore_actor.module.in_scale.tolist() == pos  # pi_e: state only
+    assert top.explore_critic.module.in_scale.tolist() == pos + [225.0, 225.0]
+    assert Hierarchy(preset("hacx", levels=2), spec).levels[0].actor.module.in_scale is None  # default: HAC's raw
+
+
 def test_goal_free_actor_ignores_goal():
     actor = GoalActor(obs_dim=4, goal_dim=0, action_low=[-1, -1], action_high=[1, 1])
     s = torch.randn(2, 4)
@@ -82,6 +118,7 @@ def test_hierarchy_forward_is_greedy_top_down():
         (dict(tau=1.5), "tau"),
         (dict(noise=-0.1), "noise"),
         (dict(explore_critic="tanh"), "explore_critic"),
+        (dict(input_scale="minmax"), "input_scale"),
     ],
 )
 def test_config_errors_name_the_field(kwargs, field):
