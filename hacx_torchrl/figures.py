@@ -61,10 +61,13 @@ def plot_learning_curves(run_dirs: Sequence[str], path: str, x: str = "episode",
     task = ", ".join(sorted({f"{w} {t}" for w, t in zip(df["walker"], df["task"])}))
     axes[0].set(xlabel=x, ylabel="avg closest distance to goal", title=task)
     axes[1].set(xlabel=x, ylabel="test success rate", ylim=(-0.02, 1.02))
-    axes[0].legend()
+    # the curves' legend below both panels, where long labels ("method (experiment)") hide no curve
+    handles, labels = axes[0].get_legend_handles_labels()
+    rows = (len(labels) + 1) // 2
+    fig.legend(handles, labels, loc="lower center", ncol=2, fontsize="small", frameon=False)
     if reference:
         axes[1].legend()
-    fig.tight_layout()
+    fig.tight_layout(rect=(0, 0.06 * rows, 1, 1))
     fig.savefig(path, dpi=110)
     plt.close(fig)
     return path
