@@ -48,9 +48,9 @@ EXPLORE_CRITICS = ("sigmoid", "linear")
 EXPLORE_CRITIC = "sigmoid"
 # The networks' inputs. raw: HAC's (states and goals as they are). bounds: every coordinate
 # that a goal space bounds (positions, subgoal velocities) divided by max(|low|, |high|, 1),
-# so a 450 m field's +-225 m enter as +-1. Measured (docs/results.md, "Level 0 on the 450 m
-# open field"): with raw inputs the slow-point open field's level-0 critic had pre-sigmoid
-# outputs of -630 (median) after 1,000 episodes, Q ~ 0 on 97 % of its rows, no gradient.
+# so a 450 m field's +-225 m enter as +-1. Measured on the slow-point open field
+# (docs/results.md, "Level 0 on the 450 m open field"): it keeps HAC's top-level critic off
+# its floor, but level 0's critic saturates sooner (its 0.5 m threshold becomes 0.0022).
 INPUT_SCALES = ("raw", "bounds")
 INPUT_SCALE = "raw"
 RND_EPSILON = 0.5  # this project: novelty threshold, in units of the target codes' spread (RNDCurriculum)

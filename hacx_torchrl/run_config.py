@@ -104,8 +104,9 @@ class RunConfig:
                                  "it saturates at -H when no row reaches a new state) or linear (targets still "
                                  "clipped to [-H, 0])", choices=D.EXPLORE_CRITICS)
     input_scale: str = _field(D.INPUT_SCALE, "the networks' inputs: raw (HAC's) or bounds (positions and other "
-                              "bounded coordinates divided by max(|low|, |high|, 1) of their goal space; for large "
-                              "fields, where raw inputs saturated the critics)", choices=D.INPUT_SCALES)
+                              "bounded coordinates divided by max(|low|, |high|, 1) of their goal space; measured on "
+                              "the 450 m open field: the top level's critic stays off its floor, level 0's saturates "
+                              "sooner)", choices=D.INPUT_SCALES)
     checkpoint_every: int = _field(D.CHECKPOINT_EVERY, "training episodes between checkpoints (0: only at the end)",
                                    low=0)
 
