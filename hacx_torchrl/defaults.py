@@ -22,6 +22,13 @@ TAU = 0.6  # the paper: probability that pi_e drives an episode's top level
 HIDDEN = (64, 64, 64)  # HAC: 3 x 64 ReLU
 GAMMA = 0.98  # HAC
 CHAC_ETA = 0.5  # CHAC: weight of the extrinsic reward
+# The networks' inputs. raw: HAC's (states and goals as they are). bounds: every coordinate
+# that a goal space bounds (positions, subgoal velocities) divided by max(|low|, |high|, 1),
+# so a 450 m field's +-225 m enter as +-1. Measured on the slow-point open field
+# (docs/results.md, "Level 0 on the 450 m open field"): it keeps HAC's top-level critic off
+# its floor, but level 0's critic saturates sooner (its 0.5 m threshold becomes 0.0022).
+INPUT_SCALES = ("raw", "bounds")
+INPUT_SCALE = "raw"
 
 # ----- the schedule (TrainerConfig) -----
 EPISODES = 1000  # this project's budget per run (HAC's four rooms ran 1,000+)
@@ -46,13 +53,6 @@ EXPLORE_CRITICS = ("sigmoid", "linear")
 # get no gradient (measured: docs/results.md "pi_e's critic at the floor"). linear: -q_init +
 # MLP(.), targets still clipped to [-H, 0].
 EXPLORE_CRITIC = "sigmoid"
-# The networks' inputs. raw: HAC's (states and goals as they are). bounds: every coordinate
-# that a goal space bounds (positions, subgoal velocities) divided by max(|low|, |high|, 1),
-# so a 450 m field's +-225 m enter as +-1. Measured on the slow-point open field
-# (docs/results.md, "Level 0 on the 450 m open field"): it keeps HAC's top-level critic off
-# its floor, but level 0's critic saturates sooner (its 0.5 m threshold becomes 0.0022).
-INPUT_SCALES = ("raw", "bounds")
-INPUT_SCALE = "raw"
 RND_EPSILON = 0.5  # this project: novelty threshold, in units of the target codes' spread (RNDCurriculum)
 RND_UPDATE_STEPS = 500  # this project: Adam steps of the end-of-phase "large update" (the paper gives no size)
 

@@ -106,21 +106,18 @@ def actor_saturation(agent: Hierarchy, index: int, batch: TensorDictBase, *, tol
 @torch.no_grad()
 def critic_saturation(agent: Hierarchy, index: int, batch: TensorDictBase, *, bound: float = 8.0,
                       explore: bool = False) -> dict[str, float]:
-    """Where level ``index``'s sigmoid critic ``-H * sigmoid(z + q_offset)`` sits, at the batch's stored actions.
+    """Where level ``index``'s sigmoid critic ``-H * sigmoid(z)`` sits, at the batch's stored actions.
 
-    ``saturated``: share of rows with ``|z + q_offset| > bound`` (8: the sigmoid's slope is
-    below 3.4e-4 there, so neither the critic nor the actor gets a gradient); ``z_median``:
-    the median of ``z + q_offset``. A linear critic (``output="linear"``) has no sigmoid:
-    both are NaN.
+    ``z`` is :meth:`BoundedCritic.logits <hacx_torchrl.level.BoundedCritic.logits>`.
+    ``saturated``: share of rows with ``|z| > bound`` (8: the sigmoid's slope is below
+    3.4e-4 there, so neither the critic nor the actor gets a gradient); ``z_median``: the
+    median of ``z``. A linear critic (``output="linear"``) has no sigmoid: both are NaN.
     """
     _check_index(agent, index)
     critic = _pick(agent.levels[index], explore, "explore_critic", "critic").module
     if critic.output != "sigmoid":
         return {"saturated": float("nan"), "z_median": float("nan")}
-    x = torch.cat([*_inputs(batch, explore), batch.get("action")], -1)
-    if critic.in_scale is not None:
-        x = x / critic.in_scale
-    z = (critic.net(x) + critic.q_offset).squeeze(-1)
+    z = critic.logits(*_inputs(batch, explore), batch.get("action")).squeeze(-1)
     return {"saturated": float((z.abs() > bound).float().mean()), "z_median": float(z.median())}
 
 

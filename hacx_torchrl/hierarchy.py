@@ -197,19 +197,19 @@ class Hierarchy(TensorDictModuleBase):
         qb = config.per_level("q_bound")
         kinds = config.per_level("exploration")
         levels = []
+        state_scale = spec.state_scale() if config.input_scale == "bounds" else None
         for i in range(k):
-            goal_dim = spec.end_goal.dim if i == k - 1 else spec.subgoal.dim
+            goal_space = spec.end_goal if i == k - 1 else spec.subgoal
             low, high = (spec.action_low, spec.action_high) if i == 0 else (spec.subgoal.low, spec.subgoal.high)
             q_bound = qb[i] if qb[i] is not None else (1.0 / (1.0 - config.gamma) if k == 1 else horizons[i])
-            goal_space = spec.end_goal if i == k - 1 else spec.subgoal
             scale = None
-            if config.input_scale == "bounds":
-                scale = (spec.state_scale(), goal_space.scale, np.ones(len(low)) if i == 0 else spec.subgoal.scale)
+            if state_scale is not None:
+                scale = (state_scale, goal_space.scale, np.ones(len(low)) if i == 0 else spec.subgoal.scale)
             levels.append(
                 Level(
                     i,
                     obs_dim=spec.state_dim,
-                    goal_dim=goal_dim,
+                    goal_dim=goal_space.dim,
                     action_low=low,
                     action_high=high,
                     horizon=horizons[i],

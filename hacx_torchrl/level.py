@@ -154,14 +154,19 @@ class BoundedCritic(nn.Module):
         self.net = _mlp(obs_dim + goal_dim + action_dim, 1, hidden)
         _input_scale(self, obs_dim + goal_dim + action_dim, input_scale)
 
-    def forward(self, observation: torch.Tensor, *inputs: torch.Tensor) -> torch.Tensor:
+    def _features(self, observation: torch.Tensor, *inputs: torch.Tensor) -> torch.Tensor:
         # inputs = (goal, action) or (action,) when goal_dim == 0
         x = torch.cat([observation, *inputs], -1)
-        if self.in_scale is not None:
-            x = x / self.in_scale
+        return x if self.in_scale is None else x / self.in_scale
+
+    def logits(self, observation: torch.Tensor, *inputs: torch.Tensor) -> torch.Tensor:
+        """The sigmoid's argument ``MLP(...) + q_offset`` (where a saturated critic shows; sigmoid output only)."""
+        return self.net(self._features(observation, *inputs)) + self.q_offset
+
+    def forward(self, observation: torch.Tensor, *inputs: torch.Tensor) -> torch.Tensor:
         if self.output == "linear":
-            return self.net(x) - self.q_init
-        return -self.q_bound * torch.sigmoid(self.net(x) + self.q_offset)
+            return self.net(self._features(observation, *inputs)) - self.q_init
+        return -self.q_bound * torch.sigmoid(self.logits(observation, *inputs))
 
 
 class Level(nn.Module):
@@ -235,18 +240,18 @@ class Level(nn.Module):
         self.register_buffer("action_high", torch.as_tensor(np.asarray(action_high, dtype=np.float32)))
         adim = int(self.action_low.numel())
         self.action_dim = adim
-        s_in, g_in, a_in = (None, None, None) if input_scale is None else input_scale
+        S, G, A = range(3)
 
-        def scale(*parts):  # each network's divisor: its inputs' parts, in input order
-            return None if input_scale is None else np.concatenate([np.asarray(p, dtype=np.float64).reshape(-1) for p in parts])
+        def scale(*parts):  # the divisor of a network that reads (state, goal, action)[parts], in that order
+            return None if input_scale is None else np.concatenate([np.ravel(input_scale[p]) for p in parts])
 
         self.actor = TensorDictModule(
-            GoalActor(obs_dim, goal_dim, action_low, action_high, hidden, input_scale=scale(s_in, g_in)),
+            GoalActor(obs_dim, goal_dim, action_low, action_high, hidden, input_scale=scale(S, G)),
             in_keys=["observation", "goal"],
             out_keys=["action"],
         )
         self.critic = TensorDictModule(
-            BoundedCritic(obs_dim, goal_dim, adim, self.q_bound, hidden, input_scale=scale(s_in, g_in, a_in)),
+            BoundedCritic(obs_dim, goal_dim, adim, self.q_bound, hidden, input_scale=scale(S, G, A)),
             in_keys=["observation", "goal", "action"],
             out_keys=["state_action_value"],
         )
@@ -254,13 +259,13 @@ class Level(nn.Module):
         self.explore_critic: TensorDictModule | None = None
         if explore:
             self.explore_actor = TensorDictModule(
-                GoalActor(obs_dim, 0, action_low, action_high, hidden, input_scale=scale(s_in)),
+                GoalActor(obs_dim, 0, action_low, action_high, hidden, input_scale=scale(S)),
                 in_keys=["observation"],
                 out_keys=["action"],
             )
             self.explore_critic = TensorDictModule(
                 BoundedCritic(obs_dim, 0, adim, self.q_bound, hidden, output=explore_critic,
-                              input_scale=scale(s_in, a_in)),
+                              input_scale=scale(S, A)),
                 in_keys=["observation", "action"],
                 out_keys=["state_action_value"],
             )
