@@ -24,7 +24,7 @@ from hacx_torchrl.transition import TransitionType
 
 __all__ = ["level_goal_space", "hindsight_goal_stats", "actor_saturation", "q_action_spread", "greedy_reach",
            "walking_speed", "path_reach", "visited_frontier", "subgoal_distance",
-           "subgoal_walls", "critic_saturation"]
+           "subgoal_walls", "critic_saturation", "novelty_coverage"]
 
 
 def _check_index(agent: Hierarchy, index: int) -> None:
@@ -351,3 +351,40 @@ def visited_frontier(layout: layouts.Layout, visited: Callable[[np.ndarray], np.
     if not len(d):
         return {"max": float("nan"), "quantile": float("nan"), "cells": 0}
     return {"max": float(d.max()), "quantile": float(np.quantile(d, quantile)), "cells": int(len(d))}
+
+
+def novelty_coverage(goal_map: np.ndarray, visited: np.ndarray, resolution: float, *, far: float = 10.0) -> dict[str, float]:
+    """How RND's "new" region (``goal_map``, True = new) sits against the visited cells (``visited``,
+    the same grid, ``resolution`` m per cell): is "not new" confined to where the run has been?
+
+    Distances are Chebyshev distances to the nearest visited cell, in metres. Returns the share of
+    cells that are new (``new_share``), how many cells are "not new" without a visit
+    (``known_unvisited``) and their distance's median / 90th percentile / max (capped at ``far``),
+    and the share of new cells among those farther than ``far`` from every visit (``new_share_far``,
+    NaN if no cell is that far): RND generalising past its data shows as known cells far from
+    the visits, a frontier that is simply visited as ``new_share`` going to 0 with
+    ``new_share_far`` staying ~1.
+    """
+    goal_map, visited = np.asarray(goal_map, bool), np.asarray(visited, bool)
+    if goal_map.shape != visited.shape or goal_map.ndim != 2:
+        raise ValueError(f"novelty_coverage: goal_map and visited must be 2-d of one shape, got {goal_map.shape} and {visited.shape}")
+    steps = int(np.ceil(far / resolution))
+    dist = np.full(goal_map.shape, np.inf)  # cell steps to the nearest visit, inf beyond `steps`
+    reach = visited.copy()
+    dist[reach] = 0
+    for k in range(1, steps + 1):  # 3x3 dilation: one more Chebyshev step per pass
+        grown = reach.copy()
+        grown[1:] |= reach[:-1]
+        grown[:-1] |= reach[1:]
+        grown[:, 1:] |= grown[:, :-1].copy()
+        grown[:, :-1] |= grown[:, 1:].copy()
+        dist[grown & ~reach] = k
+        reach = grown
+    dist *= resolution
+    known = ~goal_map & ~visited
+    d = np.minimum(dist[known], far)
+    beyond = dist > far
+    pct = (lambda q: float(np.quantile(d, q))) if len(d) else (lambda q: float("nan"))
+    return {"new_share": float(goal_map.mean()), "known_unvisited": int(known.sum()),
+            "known_dist_median": pct(0.5), "known_dist_p90": pct(0.9), "known_dist_max": pct(1.0),
+            "new_share_far": float(goal_map[beyond].mean()) if beyond.any() else float("nan")}

@@ -73,12 +73,19 @@ def plot_learning_curves(run_dirs: Sequence[str], path: str, x: str = "episode",
     return path
 
 
-def plot_rnd_maps(run_dir: str, path: str, phases: int = 4) -> str | None:
-    """Per curriculum phase: the RND goal map at its start and the states visited during it."""
+def plot_rnd_maps(run_dir: str, path: str, phases: int | Sequence[int] = 4) -> str | None:
+    """Per curriculum phase: the RND goal map at its start and the states visited during it.
+
+    ``phases``: the first ``phases`` phases (the paper's Fig. 4 shows four), or the phase
+    indices to draw; indices the run has no map for are skipped.
+    """
     files = sorted(glob.glob(os.path.join(run_dir, "maps", "phase_*.npz")), key=lambda p: int(p.split("_")[-1][:-4]))
+    if isinstance(phases, int):
+        files = files[:phases]
+    else:
+        files = [f for f in files if int(f.split("_")[-1][:-4]) in set(phases)]
     if not files:
         return None
-    files = files[:phases]
     fig, axes = plt.subplots(len(files), 2, figsize=(6, 3 * len(files)), squeeze=False)
     for row, f in zip(axes, files):
         z = np.load(f)
@@ -86,10 +93,11 @@ def plot_rnd_maps(run_dir: str, path: str, phases: int = 4) -> str | None:
         n = z["goal_map"].shape
         extent = (low[0], low[0] + res * n[0], low[1], low[1] + res * n[1])
         k = int(f.split("_")[-1][:-4])
+        at = f" (ep. {int(z['episode'])})" if "episode" in z else ""
         row[0].imshow(z["goal_map"].T, origin="lower", extent=extent, cmap="Blues", vmin=0, vmax=1)
-        row[0].set_title(f"phase {k}: RND goals (new)")
+        row[0].set_title(f"phase {k}{at}: RND goals (new)", fontsize=9)
         row[1].imshow((z["visits"] > 0).T, origin="lower", extent=extent, cmap="Blues", vmin=0, vmax=1)
-        row[1].set_title(f"phase {k}: states visited")
+        row[1].set_title(f"phase {k}: states visited", fontsize=9)
     fig.tight_layout()
     fig.savefig(path, dpi=100)
     plt.close(fig)

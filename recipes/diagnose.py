@@ -8,20 +8,27 @@ of the greedy subgoals lie inside a wall or behind one. Then the greedy
 bottom level's progress towards subgoals placed around the start, and (``--path-distances``)
 how far along the maze the greedy hierarchy reaches goals the run visited. For a maze it
 first prints the visited frontier (how far along the corridor the run's visits go).
+``--rnd-maps`` prints, per RND phase, how the "new" region sits against the states visited
+before the phase (``diagnostics.novelty_coverage``) and stops.
 
 Example:
     python recipes/diagnose.py runs/results/ant_four_rooms/hac/seed_0 --distances 1 2 3
     python recipes/diagnose.py runs/results/slow_point_spiral_maze/hacx/seed_0 --path-distances 10 25 50 100
+    python recipes/diagnose.py runs/results/slow_point_open_field/hacx/seed_0 --rnd-maps
 """
 
 import argparse
+import glob
 import logging
+import os
+
+import numpy as np
 
 import torch
 
 from hacx_torchrl.diagnostics import (actor_saturation, critic_saturation, greedy_reach, hindsight_goal_stats, path_reach,
-                                      q_action_spread, subgoal_distance, subgoal_walls,
-                                      visited_frontier)
+                                      novelty_coverage, q_action_spread, subgoal_distance,
+                                      subgoal_walls, visited_frontier)
 from hacx_torchrl.experiment import open_run
 
 if __name__ == "__main__":
@@ -35,6 +42,9 @@ if __name__ == "__main__":
                    help="test the greedy hierarchy on visited goals this many metres of path from the start")
     p.add_argument("--frontier-only", action="store_true", help="print the visited frontier and stop (no probes)")
     p.add_argument("--goals", type=int, default=3, help="goals per --path-distances entry (default: 3)")
+    p.add_argument("--rnd-maps", action="store_true",
+                   help="per RND phase: the new region against the states visited before it (from maps/), then stop")
+    p.add_argument("--far", type=float, default=10.0, help="--rnd-maps: distance (m) beyond which a cell counts as far from the visits (default: 10)")
     args = p.parse_args()
     if args.samples < 1 or args.trials < 1 or args.goals < 1:
         p.error(f"--samples, --trials and --goals must be >= 1, got {args.samples}, {args.trials} and {args.goals}")
@@ -42,6 +52,8 @@ if __name__ == "__main__":
         p.error(f"--path-distances must be finite numbers >= 0, got {args.path_distances}")
     if not all(0 < d < float("inf") for d in args.distances):
         p.error(f"--distances must be finite numbers > 0, got {args.distances}")
+    if not 0 < args.far < float("inf"):
+        p.error(f"--far must be a finite number > 0, got {args.far}")
     torch.set_num_threads(1)
     logging.getLogger("torchrl").setLevel(logging.WARNING)  # no INFO line per replay storage
     torch.manual_seed(0)
@@ -52,6 +64,24 @@ if __name__ == "__main__":
         if given and layout is None:
             p.error(f"{flag}: the run's task has no layout (a hacx_envs navigation task)")
     print(f"{args.run}: episode {trainer.episode}")
+    if args.rnd_maps:
+        files = sorted(glob.glob(os.path.join(args.run, "maps", "phase_*.npz")), key=lambda f: int(f.split("_")[-1][:-4]))
+        if not files:
+            p.error(f"--rnd-maps: {args.run} has no maps/phase_<k>.npz (not an RND run, or no phase ended yet)")
+        # phase k's goal map comes from the update on everything visited in phases < k
+        print(f"phase  episode  visited cells before  new share  known unvisited  their distance to a visit "
+              f"median / p90 / max (m, max {args.far:g})  new share beyond {args.far:g} m")
+        before = None
+        for f in files:
+            with np.load(f, allow_pickle=False) as z:
+                goal_map, visits, res, ep = z["goal_map"], z["visits"] > 0, float(z["resolution"]), int(z["episode"])
+            if before is not None:
+                c = novelty_coverage(goal_map, before, res, far=args.far)
+                print(f"{int(f.split('_')[-1][:-4]):5d}  {ep:7d}  {int(before.sum()):20d}  {c['new_share']:9.3f}  "
+                      f"{c['known_unvisited']:15d}  {c['known_dist_median']:6.1f} / {c['known_dist_p90']:5.1f} / "
+                      f"{c['known_dist_max']:5.1f}{'':28s}{c['new_share_far']:.3f}")
+            before = visits if before is None else before | visits
+        raise SystemExit(0)
 
     def visited(points):
         return trainer.visits[trainer.map_cells(points)] > 0

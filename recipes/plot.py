@@ -6,6 +6,7 @@ The run folders are only read: every figure goes next to ``--out`` (RND maps as
 Examples:
     python recipes/plot.py runs/spiral_maze/point_hacx runs/spiral_maze/point_hac --out docs/figures/spiral.png
     python recipes/plot.py runs/four_rooms/*/seed_* --out fig.png --x total_steps
+    python recipes/plot.py runs/spiral_maze/point_hacx --out spiral.png --rnd-phases 0 1 2 3 10 40
 """
 
 import argparse
@@ -20,6 +21,8 @@ if __name__ == "__main__":
     p.add_argument("runs", nargs="+", help="run folders (each with log.csv and config.json), or parents of seed_* folders")
     p.add_argument("--out", required=True, help="PNG path of the learning curves")
     p.add_argument("--x", default="episode", choices=["episode", "total_steps"], help="x axis")
+    p.add_argument("--rnd-phases", type=int, nargs="+", default=[4], metavar="K",
+                   help="RND maps: one number = the first K phases (default 4, as the paper's Fig. 4); several = those phase indices")
     args = p.parse_args()
     dirs = []
     for r in args.runs:
@@ -29,10 +32,13 @@ if __name__ == "__main__":
     missing = [d for d in dirs if not os.path.isfile(os.path.join(d, "config.json"))]
     if missing:
         p.error(f"runs: {missing[0]} has log.csv but no config.json")
+    if min(args.rnd_phases) < 0 or (len(args.rnd_phases) == 1 and args.rnd_phases[0] < 1):
+        p.error("--rnd-phases: a count >= 1, or phase indices >= 0")
     check_output_file(p, args.out)
+    phases = args.rnd_phases[0] if len(args.rnd_phases) == 1 else args.rnd_phases
     print(plot_learning_curves(dirs, args.out, x=args.x))
     stem = os.path.splitext(args.out)[0]
     for k, d in enumerate(dirs):
-        maps = plot_rnd_maps(d, f"{stem}_rnd_{k}.png")
+        maps = plot_rnd_maps(d, f"{stem}_rnd_{k}.png", phases=phases)
         if maps:
             print(f"{maps} ({d})")

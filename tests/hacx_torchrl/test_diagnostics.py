@@ -11,7 +11,8 @@ import hacx_envs
 from hacx_envs import layouts
 from hacx_torchrl import GoalEnv, Hierarchy, HierarchyConfig, TransitionType, level_key, preset
 from hacx_torchrl import HierarchicalCollector
-from hacx_torchrl.diagnostics import (actor_saturation, critic_saturation, greedy_reach, hindsight_goal_stats, path_reach,
+from hacx_torchrl.diagnostics import (actor_saturation, critic_saturation, greedy_reach, hindsight_goal_stats, novelty_coverage,
+                                      path_reach,
                                       q_action_spread, subgoal_distance, subgoal_walls, visited_frontier,
                                       walking_speed)
 from test_collector import make
@@ -226,3 +227,22 @@ def test_subgoal_walls_counts_subgoals_inside_and_behind_a_wall():
     assert subgoal_walls(agent, 1, batch, on_it) == pytest.approx({"inside": 1.0, "blocked": 1.0})
     with pytest.raises(ValueError, match="level >= 1"):
         subgoal_walls(agent, 0, batch, behind)
+
+
+def test_novelty_coverage_measures_known_cells_against_the_visits():
+    visited = np.zeros((10, 10), bool)
+    visited[2, 2] = True
+    goal_map = np.ones((10, 10), bool)
+    goal_map[2, 2] = goal_map[2, 3] = goal_map[2, 5] = goal_map[9, 9] = False  # known at 0 (visited), 1, 3, 7 cells
+    c = novelty_coverage(goal_map, visited, 1.0, far=5.0)
+    assert c["new_share"] == pytest.approx(0.96)
+    assert c["known_unvisited"] == 3
+    assert (c["known_dist_median"], c["known_dist_max"]) == (3.0, 5.0)  # 7 capped at far
+    assert c["known_dist_p90"] == pytest.approx(4.6)
+    # beyond 5 m (Chebyshev) of (2, 2): rows or columns 8-9, 36 cells, one of them known
+    assert c["new_share_far"] == pytest.approx(35 / 36)
+    half = novelty_coverage(goal_map, visited, 0.5, far=5.0)  # same cells at 0.5 m: distances halve
+    assert (half["known_dist_median"], half["known_dist_max"]) == (1.5, 3.5)
+    assert np.isnan(novelty_coverage(goal_map, np.ones((10, 10), bool), 1.0)["new_share_far"])
+    with pytest.raises(ValueError, match="one shape"):
+        novelty_coverage(goal_map, visited[:5], 1.0)

@@ -20,6 +20,24 @@ def test_plot_rnd_maps(tmp_path):
     out = plot_rnd_maps(str(tmp_path), str(tmp_path / "maps.png"))
     assert out and os.path.getsize(out) > 1000
     assert plot_rnd_maps(str(tmp_path / "none"), str(tmp_path / "x.png")) is None
+    assert plot_rnd_maps(str(tmp_path), str(tmp_path / "some.png"), phases=[0, 2, 7])  # 7: no map, skipped
+    assert plot_rnd_maps(str(tmp_path), str(tmp_path / "y.png"), phases=[5, 6]) is None
+
+
+def test_plot_rnd_maps_draws_the_phases_asked_for(tmp_path, monkeypatch):
+    import matplotlib.pyplot as plt
+
+    (tmp_path / "maps").mkdir()
+    for k in (0, 1, 2, 10):
+        np.savez(tmp_path / "maps" / f"phase_{k}.npz", goal_map=np.eye(4, dtype=bool), visits=np.ones((4, 4)),
+                 low=np.array([0.0, 0.0]), resolution=1.0, episode=20 * k)
+    titles = []
+    monkeypatch.setattr(plt.Figure, "savefig", lambda fig, *a, **k: titles.extend(ax.get_title() for ax in fig.axes))
+    plot_rnd_maps(str(tmp_path), str(tmp_path / "a.png"), phases=2)
+    assert titles[::2] == ["phase 0 (ep. 0): RND goals (new)", "phase 1 (ep. 20): RND goals (new)"]
+    titles.clear()
+    plot_rnd_maps(str(tmp_path), str(tmp_path / "b.png"), phases=[10, 2])
+    assert titles[::2] == ["phase 2 (ep. 40): RND goals (new)", "phase 10 (ep. 200): RND goals (new)"]  # numeric order
 
 
 def test_render_episode_gif_shows_markers(tmp_path):

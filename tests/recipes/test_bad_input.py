@@ -153,12 +153,16 @@ INSPECT_CASES = [
     (["diagnose.py", "{run}", "--goals", "0"], "--samples, --trials and --goals must be >= 1"),
     (["diagnose.py", "{run}", "--path-distances", "nan"], "--path-distances must be finite numbers >= 0"),
     (["diagnose.py", "{run}", "--distances", "nan"], "--distances must be finite numbers > 0"),
+    (["diagnose.py", "{run}", "--far", "inf"], "--far must be a finite number > 0"),
+    (["diagnose.py", "{run}", "--rnd-maps"], "has no maps/phase_<k>.npz (not an RND run"),
     (["video.py", "{run}", "--out", "{tmp}/x.gif", "--size", "-5"], "--size must be in [16, 4096]"),
     (["video.py", "{run}", "--out", "{tmp}/x.gif", "--stride", "0"], "--stride must be >= 1"),
     (["video.py", "{run}", "--out", "/missing/dir/x.gif"], "--out: the folder of /missing/dir/x.gif does not exist"),
     (["video.py", "{empty}", "--out", "{tmp}/x.gif"], "config.json: is missing"),
     (["plot.py", "{run}", "--out", "/missing/dir/x.png"], "--out: the folder of /missing/dir/x.png does not exist"),
     (["plot.py", "{tmp}/nowhere", "--out", "{tmp}/x.png"], "runs: no run folder"),
+    (["plot.py", "{run}", "--out", "{tmp}/x.png", "--rnd-phases", "0"], "--rnd-phases: a count >= 1, or phase indices >= 0"),
+    (["plot.py", "{run}", "--out", "{tmp}/x.png", "--rnd-phases", "1", "-2"], "--rnd-phases: a count >= 1"),
 ]
 
 

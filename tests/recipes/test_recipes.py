@@ -29,6 +29,8 @@ def run(script, *args, timeout=240):
 def test_each_recipe_runs_a_tiny_budget(tmp_path, task):
     method = {"four_rooms": "hac", "open_field": "hacx", "spiral_maze": "chac", "reacher": "rnd"}[task]
     args = [*TINY, "--method", method, "--episodes", "2", "--out", str(tmp_path / "run")]
+    if method == "hacx":  # two RND phases of one episode: maps/phase_0 and phase_1
+        args += ["--rnd-phase", "1"]
     if method == "rnd":
         args[args.index("--levels") + 1] = "1"
     out = run(f"{task}.py", *args, "--plot")
@@ -41,6 +43,12 @@ def test_each_recipe_runs_a_tiny_budget(tmp_path, task):
     if method == "rnd":  # the flat agent's single level runs the whole episode, not H = 5 actions
         steps = df[df["kind"] == "train"]["steps"]
         assert (steps > 5).all(), steps.tolist()
+    if method == "hacx":  # phase 1's RND map against the states visited in phase 0
+        maps = run("diagnose.py", str(tmp_path / "run"), "--rnd-maps", "--far", "5")
+        assert maps.returncode == 0, maps.stderr[-2000:]
+        lines = maps.stdout.splitlines()
+        assert "new share beyond 5 m" in lines[1] and len(lines) == 3 and lines[2].split()[:2] == ["1", "1"], maps.stdout
+        assert 0 < float(lines[2].split()[3]) <= 1  # new share
     if method == "hac":  # the diagnostics of the saved run: one row per level, then the greedy reach
         diag = run("diagnose.py", str(tmp_path / "run"), "--samples", "64", "--trials", "1", "--distances", "1",
                    "--path-distances", "0", "1000", "--goals", "1")
