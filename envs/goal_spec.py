@@ -94,6 +94,26 @@ class HierarchySpec:
     def action_dim(self) -> int:
         return int(self.action_low.shape[0])
 
+    def linear_projection(self, space: str) -> tuple[np.ndarray, np.ndarray]:
+        """``(P, c)`` with ``project(s) = s @ P + c`` near the zero state, for ``space``
+        ``"end_goal"`` or ``"subgoal"``: the affine part of the projection.
+
+        HAC's projections copy state coordinates and clip some of them to the goal space's
+        bounds (the ant's z, subgoal velocities); ``(P, c)`` is the unclipped copy. Found by
+        projecting the zero state and small steps along each state dimension, then checked
+        on random small states; a projection that is not affine there raises ``ValueError``.
+        """
+        if space not in ("end_goal", "subgoal"):
+            raise ValueError(f"linear_projection: space must be 'end_goal' or 'subgoal', got {space!r}")
+        project = self.project_end_goal if space == "end_goal" else self.project_subgoal
+        step = 1e-3  # inside every clipping bound
+        c = np.asarray(project(np.zeros((1, self.state_dim))), dtype=np.float64)[0]
+        mat = np.round((np.asarray(project(step * np.eye(self.state_dim)), dtype=np.float64) - c) / step, 9)
+        states = np.random.default_rng(0).uniform(-step, step, (16, self.state_dim))
+        if not np.allclose(project(states), states @ mat + c, rtol=1e-6, atol=1e-9):
+            raise ValueError(f"linear_projection: the {space} projection is not affine in the state")
+        return mat, c
+
     def state_scale(self) -> np.ndarray:
         """Per state dimension: the subgoal space's ``scale`` where the subgoal copies that
         dimension (a position, a velocity), else 1.

@@ -29,6 +29,14 @@ CHAC_ETA = 0.5  # CHAC: weight of the extrinsic reward
 # its floor, but level 0's critic saturates sooner (its 0.5 m threshold becomes 0.0022).
 INPUT_SCALES = ("raw", "bounds")
 INPUT_SCALE = "raw"
+# How goals (and, above level 0, subgoal actions in the critics) enter the networks.
+# absolute: HAC's. relative: as offsets g - project(s) from where the state is, so that a
+# level's "which way to the goal" does not have to be recomputed from two large absolute
+# coordinates at every place on the map. Measured on the slow-point open field (docs/results.md,
+# "Level 0 away from the centre"): with absolute inputs greedy level 0 heads for a 1.5 m
+# subgoal near the centre (cos 0.85-0.93) but not 50-200 m out (median cos -0.11 to 0.14).
+GOAL_INPUTS = ("absolute", "relative")
+GOAL_INPUT = "absolute"
 
 # ----- the schedule (TrainerConfig) -----
 EPISODES = 1000  # this project's budget per run (HAC's four rooms ran 1,000+)

@@ -24,7 +24,7 @@ from hacx_torchrl.transition import TransitionType
 
 __all__ = ["level_goal_space", "hindsight_goal_stats", "actor_saturation", "q_action_spread", "greedy_reach",
            "walking_speed", "path_reach", "visited_frontier", "subgoal_distance",
-           "subgoal_walls", "critic_saturation", "novelty_coverage"]
+           "subgoal_walls", "critic_saturation", "novelty_coverage", "heading_by_position"]
 
 
 def _check_index(agent: Hierarchy, index: int) -> None:
@@ -257,6 +257,42 @@ def greedy_reach(env: GoalEnv, agent: Hierarchy, offsets: Sequence[Sequence[floa
         acc /= trials
         results.append(dict(zip(("start_distance", "final_distance", "progress", "reached"), acc.tolist())))
     return results
+
+
+def heading_by_position(agent: Hierarchy, radii: Sequence[float], *, distance: float = 1.5, samples: int = 512,
+                        seed: int = 0) -> list[dict[str, float]]:
+    """Does greedy level 0 head for its subgoal everywhere on the map, or only where it learned?
+
+    For a point-mass hierarchy (state ``(x, y, ...)``, primitive action = a force in
+    ``(x, y)``): ``samples`` states at rest on the square ``max(|x|, |y|) = r`` around the
+    origin, each with a subgoal ``distance`` m away in a random direction (its other
+    coordinates the state's projection). Returns per radius the median cosine between the
+    greedy action and the subgoal's direction (``cos_median``; 1: straight at it) and the
+    share of states where it exceeds 0.7 (``aligned``).
+    """
+    if samples < 1 or not distance > 0:
+        raise ValueError(f"heading_by_position: samples must be >= 1 and distance > 0, got {samples} and {distance}")
+    level = agent.levels[0]
+    if level.action_dim != 2:
+        raise ValueError(f"heading_by_position: needs a point's 2-d force as level 0's action, got {level.action_dim} dims")
+    _, project = level_goal_space(agent, 0)
+    actor = level.actor.module.numpy_snapshot()
+    rng = np.random.default_rng(seed)
+    out = []
+    for r in radii:
+        p = rng.uniform(-1.0, 1.0, (samples, 2))
+        side = rng.integers(0, 2, samples)  # put one coordinate on the square's edge
+        p[np.arange(samples), side] = np.sign(p[np.arange(samples), side]) * 1.0
+        state = np.zeros((samples, level.obs_dim))
+        state[:, :2] = float(r) * p
+        angle = rng.uniform(0.0, 2 * np.pi, samples)
+        d = distance * np.stack([np.cos(angle), np.sin(angle)], 1)
+        goal = project(state).astype(np.float64)
+        goal[:, :2] += d
+        a = actor(state, goal)[:, :2]
+        cos = (a * d).sum(1) / (np.linalg.norm(a, axis=1) * distance + 1e-12)
+        out.append({"radius": float(r), "cos_median": float(np.median(cos)), "aligned": float(np.mean(cos > 0.7))})
+    return out
 
 
 def walking_speed(env: GoalEnv, agent: Hierarchy, directions: int = 8, *, actions: int = 150, warmup: int = 50,

@@ -152,7 +152,8 @@ def build_run(config: RunConfig, run_dir: str, *, progress: bool = True, device:
     # A one-level agent's only level runs the whole episode: its H is the episode's action
     # limit (as in the flat baseline of the HAC code), not the per-level H of a hierarchy.
     horizon = config.horizon if config.levels > 1 else env.hierarchy_spec.max_actions
-    overrides = {"tau": config.tau, "explore_critic": config.explore_critic, "input_scale": config.input_scale}
+    overrides = {"tau": config.tau, "explore_critic": config.explore_critic, "input_scale": config.input_scale,
+                 "goal_input": config.goal_input}
     if config.noise is not None:
         overrides["noise"] = config.noise[0] if len(config.noise) == 1 else list(config.noise)
     if config.random_action_prob is not None:

@@ -46,6 +46,10 @@ class HierarchyConfig:
         input_scale: the networks' inputs, ``"raw"`` (HAC's) or ``"bounds"`` (coordinates
             divided by their goal space's ``scale``: ``HierarchySpec.state_scale``,
             ``GoalSpace.scale``; this project's option).
+        goal_input: ``"absolute"`` (HAC's) or ``"relative"``: every goal, and above level 0
+            every subgoal action a critic reads, enters as an offset from the state's
+            projection into its space (``HierarchySpec.linear_projection``; this project's
+            option).
         hidden: hidden layer sizes of every actor and critic (HAC: 3x64).
         gamma: discount (HAC: 0.98).
         q_bound: critic bound per level; ``None`` means H (HAC). A one-level agent
@@ -64,6 +68,7 @@ class HierarchyConfig:
     tau: float = D.TAU
     explore_critic: str = D.EXPLORE_CRITIC
     input_scale: str = D.INPUT_SCALE
+    goal_input: str = D.GOAL_INPUT
     hidden: Sequence[int] = D.HIDDEN
     gamma: float = D.GAMMA
     q_bound: float | Sequence[float] | None = None
@@ -100,6 +105,9 @@ class HierarchyConfig:
         if self.input_scale not in D.INPUT_SCALES:
             raise ValueError(f"HierarchyConfig.input_scale: allowed values are {D.INPUT_SCALES}, "
                              f"got {self.input_scale!r}")
+        if self.goal_input not in D.GOAL_INPUTS:
+            raise ValueError(f"HierarchyConfig.goal_input: allowed values are {D.GOAL_INPUTS}, "
+                             f"got {self.goal_input!r}")
         for name in ("random_action_prob", "subgoal_test_prob", "tau", "eta"):
             v = getattr(self, name)
             if not _is_real(v) or not 0.0 <= v <= 1.0:
@@ -198,6 +206,8 @@ class Hierarchy(TensorDictModuleBase):
         kinds = config.per_level("exploration")
         levels = []
         state_scale = spec.state_scale() if config.input_scale == "bounds" else None
+        relative = config.goal_input == "relative"
+        proj = {name: spec.linear_projection(name) for name in ("end_goal", "subgoal")} if relative else {}
         for i in range(k):
             goal_space = spec.end_goal if i == k - 1 else spec.subgoal
             low, high = (spec.action_low, spec.action_high) if i == 0 else (spec.subgoal.low, spec.subgoal.high)
@@ -220,6 +230,8 @@ class Hierarchy(TensorDictModuleBase):
                     explore=kinds[i] == "rnd",
                     explore_critic=config.explore_critic,
                     input_scale=scale,
+                    goal_projection=proj.get("end_goal" if i == k - 1 else "subgoal"),
+                    action_projection=proj.get("subgoal") if i > 0 else None,
                 )
             )
         self.levels = nn.ModuleList(levels)

@@ -26,6 +26,25 @@ def _input_scale(module: nn.Module, in_features: int, input_scale) -> None:
     module.register_buffer("in_scale", scale, persistent=False)
 
 
+def _projection(module: nn.Module, name: str, obs_dim: int, dim: int, projection) -> None:
+    # A fixed linear map state -> goal space (P [obs_dim, dim], c [dim]) whose image is
+    # subtracted from a goal-space input (goal_input="relative"); None keeps it absolute.
+    if projection is None:
+        setattr(module, name, None)
+        setattr(module, name + "_offset", None)
+        return
+    mat, off = (torch.as_tensor(np.asarray(x, dtype=np.float32)) for x in projection)
+    if mat.shape != (obs_dim, dim) or off.shape != (dim,):
+        raise ValueError(f"{type(module).__name__}: {name} needs a [{obs_dim}, {dim}] matrix and a [{dim}] offset, "
+                         f"got {tuple(mat.shape)} and {tuple(off.shape)}")
+    module.register_buffer(name, mat, persistent=False)
+    module.register_buffer(name + "_offset", off, persistent=False)
+
+
+def _relative(x: torch.Tensor, obs: torch.Tensor, mat: torch.Tensor | None, off: torch.Tensor | None) -> torch.Tensor:
+    return x if mat is None else x - (obs @ mat + off)
+
+
 def _mlp(in_features: int, out_features: int, hidden: Sequence[int]) -> MLP:
     net = MLP(
         in_features=in_features,
@@ -45,7 +64,9 @@ class GoalActor(nn.Module):
 
     With ``goal_dim=0`` the goal input is dropped (HACx's exploration policy pi_e).
     ``input_scale`` (one value per input, optional) divides the input: HAC feeds raw
-    states (None, the default).
+    states (None, the default). ``goal_projection`` (``(P, c)``, the linear map from a
+    state to the goal's space, optional) feeds the goal as ``g - (s P + c)``, an offset
+    from where the state already is, instead of HAC's absolute goal.
 
     Examples:
         >>> import torch
@@ -63,6 +84,7 @@ class GoalActor(nn.Module):
         hidden: Sequence[int] = (64, 64, 64),
         *,
         input_scale: Sequence[float] | np.ndarray | None = None,
+        goal_projection: tuple[np.ndarray, np.ndarray] | None = None,
     ) -> None:
         super().__init__()
         low = torch.as_tensor(np.asarray(action_low, dtype=np.float32))
@@ -74,9 +96,11 @@ class GoalActor(nn.Module):
         self.register_buffer("offset", (high + low) / 2)
         self.net = _mlp(obs_dim + goal_dim, self.action_dim, hidden)
         _input_scale(self, obs_dim + goal_dim, input_scale)
+        _projection(self, "goal_proj", obs_dim, goal_dim, goal_projection)
 
     def forward(self, observation: torch.Tensor, goal: torch.Tensor | None = None) -> torch.Tensor:
-        x = observation if self.goal_dim == 0 else torch.cat([observation, goal], -1)
+        x = observation if self.goal_dim == 0 else torch.cat(
+            [observation, _relative(goal, observation, self.goal_proj, self.goal_proj_offset)], -1)
         if self.in_scale is not None:
             x = x / self.in_scale
         return torch.tanh(self.net(x)) * self.half_range + self.offset
@@ -100,11 +124,16 @@ class _NumpyActor:
             ]
             self.half_range = actor.half_range.cpu().double().numpy().copy()
             self.offset = actor.offset.cpu().double().numpy().copy()
-            scale = actor.in_scale
-            self.in_scale = None if scale is None else scale.cpu().double().numpy().copy()
+            def copy(t):
+                return None if t is None else t.cpu().double().numpy().copy()
+
+            self.in_scale = copy(actor.in_scale)
+            self.goal_proj, self.goal_proj_offset = copy(actor.goal_proj), copy(actor.goal_proj_offset)
         self.goal_dim = actor.goal_dim
 
     def __call__(self, observation: np.ndarray, goal: np.ndarray | None) -> np.ndarray:
+        if self.goal_dim and self.goal_proj is not None:
+            goal = goal - (observation @ self.goal_proj + self.goal_proj_offset)
         x = observation if self.goal_dim == 0 else np.concatenate([observation, goal], -1)
         if self.in_scale is not None:
             x = x / self.in_scale
@@ -121,7 +150,9 @@ class BoundedCritic(nn.Module):
     ``-q_init`` (HAC: 0.067) everywhere. With ``goal_dim=0`` there is no goal input.
     ``output="linear"`` drops the sigmoid: ``-q_init + MLP(...)``, unbounded, its gradient
     alive at the floor (the loss still clips the targets to ``[-q_bound, 0]``).
-    ``input_scale`` divides ``[s, g, a]`` as in :class:`GoalActor`.
+    ``input_scale`` divides ``[s, g, a]`` as in :class:`GoalActor`; ``goal_projection`` and
+    ``action_projection`` (a subgoal action) feed ``g`` and ``a`` as offsets from the state's
+    projection into their spaces, as :class:`GoalActor`'s ``goal_projection``.
 
     Examples:
         >>> import torch
@@ -142,6 +173,8 @@ class BoundedCritic(nn.Module):
         output: str = "sigmoid",
         *,
         input_scale: Sequence[float] | np.ndarray | None = None,
+        goal_projection: tuple[np.ndarray, np.ndarray] | None = None,
+        action_projection: tuple[np.ndarray, np.ndarray] | None = None,
     ) -> None:
         super().__init__()
         if q_bound <= q_init:
@@ -153,10 +186,16 @@ class BoundedCritic(nn.Module):
         self.q_offset = -math.log(q_bound / q_init - 1.0)
         self.net = _mlp(obs_dim + goal_dim + action_dim, 1, hidden)
         _input_scale(self, obs_dim + goal_dim + action_dim, input_scale)
+        _projection(self, "goal_proj", obs_dim, goal_dim, goal_projection)
+        _projection(self, "action_proj", obs_dim, action_dim, action_projection)
 
     def _features(self, observation: torch.Tensor, *inputs: torch.Tensor) -> torch.Tensor:
         # inputs = (goal, action) or (action,) when goal_dim == 0
-        x = torch.cat([observation, *inputs], -1)
+        *goal, action = inputs
+        if goal:
+            goal = [_relative(goal[0], observation, self.goal_proj, self.goal_proj_offset)]
+        action = _relative(action, observation, self.action_proj, self.action_proj_offset)
+        x = torch.cat([observation, *goal, action], -1)
         return x if self.in_scale is None else x / self.in_scale
 
     def logits(self, observation: torch.Tensor, *inputs: torch.Tensor) -> torch.Tensor:
@@ -198,6 +237,10 @@ class Level(nn.Module):
             ``"linear"`` (see :class:`BoundedCritic`).
         input_scale: ``(state, goal, action)`` divisors of the networks' inputs (one array
             each; see :class:`GoalActor`), or None for HAC's raw inputs.
+        goal_projection, action_projection: ``(P, c)`` linear maps from the state to the
+            goal's and (above level 0) the subgoal action's space: the networks then read
+            goals and subgoal actions as offsets from the state (``goal_input="relative"``),
+            or None for HAC's absolute inputs.
 
     Examples:
         >>> import torch
@@ -224,6 +267,8 @@ class Level(nn.Module):
         explore: bool = False,
         explore_critic: str = "sigmoid",
         input_scale: tuple[Sequence[float], Sequence[float], Sequence[float]] | None = None,
+        goal_projection: tuple[np.ndarray, np.ndarray] | None = None,
+        action_projection: tuple[np.ndarray, np.ndarray] | None = None,
     ) -> None:
         super().__init__()
         if horizon < 1:
@@ -246,12 +291,14 @@ class Level(nn.Module):
             return None if input_scale is None else np.concatenate([np.ravel(input_scale[p]) for p in parts])
 
         self.actor = TensorDictModule(
-            GoalActor(obs_dim, goal_dim, action_low, action_high, hidden, input_scale=scale(S, G)),
+            GoalActor(obs_dim, goal_dim, action_low, action_high, hidden, input_scale=scale(S, G),
+                      goal_projection=goal_projection),
             in_keys=["observation", "goal"],
             out_keys=["action"],
         )
         self.critic = TensorDictModule(
-            BoundedCritic(obs_dim, goal_dim, adim, self.q_bound, hidden, input_scale=scale(S, G, A)),
+            BoundedCritic(obs_dim, goal_dim, adim, self.q_bound, hidden, input_scale=scale(S, G, A),
+                          goal_projection=goal_projection, action_projection=action_projection),
             in_keys=["observation", "goal", "action"],
             out_keys=["state_action_value"],
         )
@@ -265,7 +312,7 @@ class Level(nn.Module):
             )
             self.explore_critic = TensorDictModule(
                 BoundedCritic(obs_dim, 0, adim, self.q_bound, hidden, output=explore_critic,
-                              input_scale=scale(S, A)),
+                              input_scale=scale(S, A), action_projection=action_projection),
                 in_keys=["observation", "action"],
                 out_keys=["state_action_value"],
             )

@@ -107,6 +107,9 @@ class RunConfig:
                               "bounded coordinates divided by max(|low|, |high|, 1) of their goal space; measured on "
                               "the 450 m open field: the top level's critic stays off its floor, level 0's saturates "
                               "sooner)", choices=D.INPUT_SCALES)
+    goal_input: str = _field(D.GOAL_INPUT, "how goals (and subgoal actions in the critics) enter the networks: "
+                             "absolute (HAC's) or relative (offsets from the state's projection into the goal's "
+                             "space)", choices=D.GOAL_INPUTS)
     checkpoint_every: int = _field(D.CHECKPOINT_EVERY, "training episodes between checkpoints (0: only at the end)",
                                    low=0)
 

@@ -26,7 +26,8 @@ import numpy as np
 
 import torch
 
-from hacx_torchrl.diagnostics import (actor_saturation, critic_saturation, greedy_reach, hindsight_goal_stats, path_reach,
+from hacx_torchrl.diagnostics import (actor_saturation, critic_saturation, greedy_reach, heading_by_position,
+                                      hindsight_goal_stats, path_reach,
                                       novelty_coverage, q_action_spread, subgoal_distance,
                                       subgoal_walls, visited_frontier)
 from hacx_torchrl.experiment import open_run
@@ -42,6 +43,8 @@ if __name__ == "__main__":
                    help="test the greedy hierarchy on visited goals this many metres of path from the start")
     p.add_argument("--frontier-only", action="store_true", help="print the visited frontier and stop (no probes)")
     p.add_argument("--goals", type=int, default=3, help="goals per --path-distances entry (default: 3)")
+    p.add_argument("--heading-radii", type=float, nargs="+", default=[], metavar="R",
+                   help="point walker: how well greedy level 0 heads for a 1.5 m subgoal at rest states R m from the centre")
     p.add_argument("--rnd-maps", action="store_true",
                    help="per RND phase: the new region against the states visited before it (from maps/), then stop")
     p.add_argument("--far", type=float, default=10.0, help="--rnd-maps: distance (m) beyond which a cell counts as far from the visits (default: 10)")
@@ -52,6 +55,8 @@ if __name__ == "__main__":
         p.error(f"--path-distances must be finite numbers >= 0, got {args.path_distances}")
     if not all(0 < d < float("inf") for d in args.distances):
         p.error(f"--distances must be finite numbers > 0, got {args.distances}")
+    if not all(0 <= r < float("inf") for r in args.heading_radii):
+        p.error(f"--heading-radii must be finite numbers >= 0, got {args.heading_radii}")
     if not 0 < args.far < float("inf"):
         p.error(f"--far must be a finite number > 0, got {args.far}")
     torch.set_num_threads(1)
@@ -64,6 +69,13 @@ if __name__ == "__main__":
         if given and layout is None:
             p.error(f"{flag}: the run's task has no layout (a hacx_envs navigation task)")
     print(f"{args.run}: episode {trainer.episode}")
+    if args.heading_radii:
+        if agent.levels[0].action_dim != 2:
+            p.error("--heading-radii: needs the point walker (level 0's action is a 2-d force)")
+        print("greedy level 0 towards a subgoal 1.5 m away, at rest on the square max(|x|, |y|) = R:")
+        for h in heading_by_position(agent, args.heading_radii):
+            print(f"  R = {h['radius']:g} m: cos(action, subgoal direction) median {h['cos_median']:+.2f}, "
+                  f"share > 0.7: {h['aligned']:.2f}")
     if args.rnd_maps:
         files = sorted(glob.glob(os.path.join(args.run, "maps", "phase_*.npz")), key=lambda f: int(f.split("_")[-1][:-4]))
         if not files:

@@ -108,6 +108,18 @@ def test_state_scale_is_the_subgoal_bound_of_each_copied_dimension_and_1_elsewhe
     assert ant.tolist() == expected.tolist()
 
 
+def test_linear_projection_of_the_task_specs():
+    ant = hacx_envs.load("ant", "four_rooms").task.hierarchy_spec
+    mat, off = ant.linear_projection("subgoal")  # (x, y, z, vx, vy) = qpos[0:3], qvel[0:2] (qvel starts at 15)
+    assert mat.shape == (29, 5) and off.tolist() == [0.0] * 5
+    assert [int(np.flatnonzero(mat[:, d])[0]) for d in range(5)] == [0, 1, 2, 15, 16] and mat.sum() == 5
+    field = hacx_envs.load("point", "open_field").task.hierarchy_spec
+    squared = type(field)(**{**field.__dict__, "project_subgoal": lambda s: s[..., :2] ** 2})
+    with pytest.raises(ValueError, match="subgoal projection is not affine"):
+        squared.linear_projection("subgoal")
+    assert field.linear_projection("end_goal")[0].tolist() == [[1.0, 0.0], [0.0, 1.0], [0.0, 0.0], [0.0, 0.0]]
+
+
 def test_ant_subgoals_without_velocity():
     s = np.random.RandomState(2).uniform(-2, 2, size=(6, 29))
     s[0, 2] = 1.7  # z above the subgoal bound: clipped to 1, as HAC's projection

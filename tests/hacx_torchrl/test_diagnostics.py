@@ -11,7 +11,8 @@ import hacx_envs
 from hacx_envs import layouts
 from hacx_torchrl import GoalEnv, Hierarchy, HierarchyConfig, TransitionType, level_key, preset
 from hacx_torchrl import HierarchicalCollector
-from hacx_torchrl.diagnostics import (actor_saturation, critic_saturation, greedy_reach, hindsight_goal_stats, novelty_coverage,
+from hacx_torchrl.diagnostics import (actor_saturation, critic_saturation, greedy_reach, heading_by_position,
+                                      hindsight_goal_stats, novelty_coverage,
                                       path_reach,
                                       q_action_spread, subgoal_distance, subgoal_walls, visited_frontier,
                                       walking_speed)
@@ -246,3 +247,26 @@ def test_novelty_coverage_measures_known_cells_against_the_visits():
     assert np.isnan(novelty_coverage(goal_map, np.ones((10, 10), bool), 1.0)["new_share_far"])
     with pytest.raises(ValueError, match="one shape"):
         novelty_coverage(goal_map, visited[:5], 1.0)
+
+
+def test_heading_by_position_scores_the_greedy_force_against_the_subgoal_direction(monkeypatch):
+    env = GoalEnv(hacx_envs.load("point", "open_field"))
+    agent = Hierarchy(preset("hac", levels=2, horizon=5), env.hierarchy_spec)
+    actor = agent.levels[0].actor.module
+    seen = []
+
+    def straight_at_it(state, goal):  # a perfect level 0, recording where it was asked
+        seen.append(np.abs(state[:, :2]).max(1))
+        return 10.0 * (goal[:, :2] - state[:, :2])
+
+    monkeypatch.setattr(actor, "numpy_snapshot", lambda: straight_at_it)
+    perfect = heading_by_position(agent, [0.0, 100.0], samples=256)
+    assert [h["radius"] for h in perfect] == [0.0, 100.0]
+    assert all(h["cos_median"] == pytest.approx(1.0) and h["aligned"] == 1.0 for h in perfect)
+    assert np.allclose(seen[0], 0.0) and np.allclose(seen[1], 100.0)  # on the square max(|x|, |y|) = R
+    monkeypatch.setattr(actor, "numpy_snapshot", lambda: lambda s, g: np.tile([1.0, 0.0], (len(s), 1)))
+    [blind] = heading_by_position(agent, [50.0], samples=4096)  # always +x: cos of a uniform angle
+    assert abs(blind["cos_median"]) < 0.05 and blind["aligned"] == pytest.approx(np.arccos(0.7) / np.pi, abs=0.02)
+    with pytest.raises(ValueError, match="2-d force"):
+        ant = GoalEnv(hacx_envs.load("ant", "four_rooms"))
+        heading_by_position(Hierarchy(preset("hac", levels=2), ant.hierarchy_spec), [0.0])

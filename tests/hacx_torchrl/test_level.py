@@ -69,6 +69,45 @@ def test_hierarchy_input_scale_bounds_scales_every_network_by_the_task_bounds():
     assert Hierarchy(preset("hacx", levels=2), spec).levels[0].actor.module.in_scale is None  # default: HAC's raw
 
 
+def test_goal_projection_feeds_the_goal_as_an_offset_in_torch_and_in_the_numpy_snapshot():
+    from hacx_torchrl.level import BoundedCritic
+
+    torch.manual_seed(0)
+    mat = np.array([[1.0, 0.0], [0.0, 0.0], [0.0, 2.0]])  # goal space = (s0, 2 s2 + 1)
+    off = np.array([0.0, 1.0])
+    rel = GoalActor(3, 2, [-1] * 2, [1] * 2, goal_projection=(mat, off))
+    ab = GoalActor(3, 2, [-1] * 2, [1] * 2)
+    ab.load_state_dict(rel.state_dict())  # the projection is not a saved weight
+    s, g = np.array([150.0, -30.0, 0.5]), np.array([152.0, 4.0])
+    offset = np.array([152.0 - 150.0, 4.0 - (2 * 0.5 + 1)])  # g - (s P + c), by hand
+    ts = torch.tensor(s, dtype=torch.float32)
+    ref = ab(ts, torch.tensor(offset, dtype=torch.float32)).detach().numpy()
+    np.testing.assert_allclose(rel(ts, torch.tensor(g, dtype=torch.float32)).detach().numpy(), ref, rtol=1e-5, atol=1e-6)
+    np.testing.assert_allclose(rel.numpy_snapshot()(s, g), ref, rtol=1e-4, atol=1e-5)
+    critic = BoundedCritic(3, 2, 2, q_bound=10, goal_projection=(mat, off), action_projection=(mat, off))
+    plain = BoundedCritic(3, 2, 2, q_bound=10)
+    plain.load_state_dict(critic.state_dict())
+    a = np.array([149.0, 5.0])
+    q = critic(ts, torch.tensor(g, dtype=torch.float32), torch.tensor(a, dtype=torch.float32))
+    q_ref = plain(ts, torch.tensor(offset, dtype=torch.float32), torch.tensor(a - [150.0, 2.0], dtype=torch.float32))
+    assert torch.allclose(q, q_ref)
+    with pytest.raises(ValueError, match=r"goal_proj needs a \[3, 2\] matrix"):
+        GoalActor(3, 2, [-1] * 2, [1] * 2, goal_projection=(mat.T, off))
+
+
+def test_hierarchy_goal_input_relative_projects_every_goal_and_subgoal_action():
+    spec = hacx_envs.load("point", "open_field").task.hierarchy_spec  # state (x, y, vx, vy), goals (x, y)
+    agent = Hierarchy(preset("hacx", levels=2, goal_input="relative"), spec)
+    low, top = agent.levels
+    xy = [[1.0, 0.0], [0.0, 1.0], [0.0, 0.0], [0.0, 0.0]]
+    for net in (low.actor, low.critic, top.actor, top.critic):
+        assert net.module.goal_proj.tolist() == xy and net.module.goal_proj_offset.tolist() == [0.0, 0.0]
+    assert low.critic.module.action_proj is None  # primitive actions stay as they are
+    assert top.critic.module.action_proj.tolist() == xy and top.explore_critic.module.action_proj.tolist() == xy
+    assert top.explore_actor.module.goal_proj is None  # pi_e reads no goal
+    assert Hierarchy(preset("hacx", levels=2), spec).levels[0].actor.module.goal_proj is None  # default: HAC's
+
+
 def test_goal_free_actor_ignores_goal():
     actor = GoalActor(obs_dim=4, goal_dim=0, action_low=[-1, -1], action_high=[1, 1])
     s = torch.randn(2, 4)
@@ -119,6 +158,7 @@ def test_hierarchy_forward_is_greedy_top_down():
         (dict(noise=-0.1), "noise"),
         (dict(explore_critic="tanh"), "explore_critic"),
         (dict(input_scale="minmax"), "input_scale"),
+        (dict(goal_input="egocentric"), "goal_input"),
     ],
 )
 def test_config_errors_name_the_field(kwargs, field):
