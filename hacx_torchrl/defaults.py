@@ -27,7 +27,9 @@ CHAC_ETA = 0.5  # CHAC: weight of the extrinsic reward
 # so a 450 m field's +-225 m enter as +-1. Measured on the slow-point open field
 # (docs/results.md, "Level 0 on the 450 m open field"): it keeps HAC's top-level critic off
 # its floor, but level 0's critic saturates sooner (its 0.5 m threshold becomes 0.0022).
-INPUT_SCALES = ("raw", "bounds")
+# state: only the state's coordinates divided so (goals and actions stay in metres), meant
+# for goal_input="relative", whose goal offsets are small and need their metre resolution.
+INPUT_SCALES = ("raw", "bounds", "state")
 INPUT_SCALE = "raw"
 # How goals (and, above level 0, subgoal actions in the critics) enter the networks.
 # absolute: HAC's. relative: as offsets g - project(s) from where the state is, so that a

@@ -43,9 +43,10 @@ class HierarchyConfig:
         tau: probability that an episode's top level acts with pi_e (HACx: 0.6).
         explore_critic: pi_e's critic output, ``"sigmoid"`` (HAC's, the default) or
             ``"linear"`` (:class:`~hacx_torchrl.level.BoundedCritic`; this project's option).
-        input_scale: the networks' inputs, ``"raw"`` (HAC's) or ``"bounds"`` (coordinates
+        input_scale: the networks' inputs, ``"raw"`` (HAC's), ``"bounds"`` (coordinates
             divided by their goal space's ``scale``: ``HierarchySpec.state_scale``,
-            ``GoalSpace.scale``; this project's option).
+            ``GoalSpace.scale``) or ``"state"`` (only the state's; goals and actions as they
+            are, for ``goal_input="relative"``): this project's options.
         goal_input: ``"absolute"`` (HAC's) or ``"relative"``: every goal, and above level 0
             every subgoal action a critic reads, enters as an offset from the state's
             projection into its space (``HierarchySpec.linear_projection``; this project's
@@ -205,7 +206,8 @@ class Hierarchy(TensorDictModuleBase):
         qb = config.per_level("q_bound")
         kinds = config.per_level("exploration")
         levels = []
-        state_scale = spec.state_scale() if config.input_scale == "bounds" else None
+        state_scale = spec.state_scale() if config.input_scale != "raw" else None
+        state_only = config.input_scale == "state"
         relative = config.goal_input == "relative"
         proj = {name: spec.linear_projection(name) for name in ("end_goal", "subgoal")} if relative else {}
         for i in range(k):
@@ -215,6 +217,8 @@ class Hierarchy(TensorDictModuleBase):
             scale = None
             if state_scale is not None:
                 scale = (state_scale, goal_space.scale, np.ones(len(low)) if i == 0 else spec.subgoal.scale)
+                if state_only:
+                    scale = (state_scale, np.ones(goal_space.dim), np.ones(len(low)))
             levels.append(
                 Level(
                     i,
