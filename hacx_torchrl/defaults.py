@@ -29,7 +29,11 @@ CHAC_ETA = 0.5  # CHAC: weight of the extrinsic reward
 # its floor, but level 0's critic saturates sooner (its 0.5 m threshold becomes 0.0022).
 # state: only the state's coordinates divided so (goals and actions stay in metres), meant
 # for goal_input="relative", whose goal offsets are small and need their metre resolution.
-INPUT_SCALES = ("raw", "bounds", "state")
+# Measured with relative goals on the open field: level 0 then heads for its subgoal
+# everywhere (cos +0.95 at 0-200 m), but the upper levels' raw offsets of hundreds of metres
+# pin their critics at the -H floor (z median +500 to +2,700 at 250-350 episodes).
+# upper: "bounds" for every input except level 0's goal, which stays in metres.
+INPUT_SCALES = ("raw", "bounds", "state", "upper")
 INPUT_SCALE = "raw"
 # How goals (and, above level 0, subgoal actions in the critics) enter the networks.
 # absolute: HAC's. relative: as offsets g - project(s) from where the state is, so that a

@@ -45,8 +45,9 @@ class HierarchyConfig:
             ``"linear"`` (:class:`~hacx_torchrl.level.BoundedCritic`; this project's option).
         input_scale: the networks' inputs, ``"raw"`` (HAC's), ``"bounds"`` (coordinates
             divided by their goal space's ``scale``: ``HierarchySpec.state_scale``,
-            ``GoalSpace.scale``) or ``"state"`` (only the state's; goals and actions as they
-            are, for ``goal_input="relative"``): this project's options.
+            ``GoalSpace.scale``), ``"state"`` (only the state's; goals and actions as they
+            are, for ``goal_input="relative"``) or ``"upper"`` (``"bounds"`` except level 0's
+            goal, which stays in metres): this project's options.
         goal_input: ``"absolute"`` (HAC's) or ``"relative"``: every goal, and above level 0
             every subgoal action a critic reads, enters as an offset from the state's
             projection into its space (``HierarchySpec.linear_projection``; this project's
@@ -218,6 +219,8 @@ class Hierarchy(TensorDictModuleBase):
             if state_scale is not None:
                 scale = (state_scale, goal_space.scale, np.ones(len(low)) if i == 0 else spec.subgoal.scale)
                 if state_only:
+                    scale = (state_scale, np.ones(goal_space.dim), np.ones(len(low)))
+                elif config.input_scale == "upper" and i == 0:
                     scale = (state_scale, np.ones(goal_space.dim), np.ones(len(low)))
             levels.append(
                 Level(

@@ -70,6 +70,9 @@ def test_hierarchy_input_scale_bounds_scales_every_network_by_the_task_bounds():
     low, top = Hierarchy(preset("hacx", levels=2, input_scale="state"), spec).levels  # the state only
     assert low.critic.module.in_scale.tolist() == pos + [1.0, 1.0, 1.0, 1.0]
     assert top.critic.module.in_scale.tolist() == pos + [1.0] * 4 and top.explore_critic.module.in_scale.tolist() == pos + [1.0] * 2
+    low, top = Hierarchy(preset("hacx", levels=2, input_scale="upper"), spec).levels  # bounds but level 0's goal
+    assert low.actor.module.in_scale.tolist() == pos + [1.0, 1.0] and low.critic.module.in_scale.tolist() == pos + [1.0] * 4
+    assert top.critic.module.in_scale.tolist() == pos + [225.0] * 4
 
 
 def test_goal_projection_feeds_the_goal_as_an_offset_in_torch_and_in_the_numpy_snapshot():
