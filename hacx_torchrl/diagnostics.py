@@ -24,7 +24,7 @@ from hacx_torchrl.transition import TransitionType
 
 __all__ = ["level_goal_space", "hindsight_goal_stats", "actor_saturation", "q_action_spread", "greedy_reach",
            "walking_speed", "path_reach", "visited_frontier", "subgoal_distance",
-           "subgoal_walls", "critic_saturation", "novelty_coverage", "heading_by_position"]
+           "subgoal_walls", "critic_saturation", "novelty_coverage", "heading_by_position", "direction_reach"]
 
 
 def _check_index(agent: Hierarchy, index: int) -> None:
@@ -370,6 +370,28 @@ def path_reach(collector, layout: layouts.Layout, distances: Sequence[float], *,
                        closest_distance=float(ep["closest_distance"].mean()))
         results.append(row)
     return results
+
+
+def direction_reach(collector, radius: float, *, directions: int = 8, trials: int = 2,
+                    start: Sequence[float] = (0.0, 0.0)) -> list[dict[str, float]]:
+    """Does the greedy goal-conditioned hierarchy reach goals in every direction, or only where it has been?
+
+    End goals ``radius`` m from ``start`` (the task's start region's centre; (x, y)) at
+    ``directions`` evenly spaced angles (0 = +x, counter-clockwise); ``trials`` greedy test
+    episodes of ``collector`` towards each. Returns per direction ``angle`` (degrees),
+    ``success`` and ``closest_distance`` (mean over the trials, m).
+    """
+    if directions < 1 or trials < 1 or not radius > 0:
+        raise ValueError(f"direction_reach: need directions >= 1, trials >= 1 and radius > 0, "
+                         f"got {directions}, {trials} and {radius}")
+    out = []
+    for k in range(directions):
+        angle = 2 * np.pi * k / directions
+        goal = np.asarray(start, dtype=np.float64) + radius * np.array([np.cos(angle), np.sin(angle)])
+        ep = collector.evaluate(trials, goals=goal[None])
+        out.append({"angle": float(np.degrees(angle)), "success": float(ep["success"].float().mean()),
+                    "closest_distance": float(ep["closest_distance"].mean())})
+    return out
 
 
 def visited_frontier(layout: layouts.Layout, visited: Callable[[np.ndarray], np.ndarray], *, cell: float = 0.5,

@@ -26,7 +26,8 @@ import numpy as np
 
 import torch
 
-from hacx_torchrl.diagnostics import (actor_saturation, critic_saturation, greedy_reach, heading_by_position,
+from hacx_torchrl.diagnostics import (actor_saturation, critic_saturation, direction_reach, greedy_reach,
+                                      heading_by_position,
                                       hindsight_goal_stats, path_reach,
                                       novelty_coverage, q_action_spread, subgoal_distance,
                                       subgoal_walls, visited_frontier)
@@ -45,6 +46,8 @@ if __name__ == "__main__":
     p.add_argument("--goals", type=int, default=3, help="goals per --path-distances entry (default: 3)")
     p.add_argument("--heading-radii", type=float, nargs="+", default=[], metavar="R",
                    help="point walker: how well greedy level 0 heads for a 1.5 m subgoal at rest states R m from the centre")
+    p.add_argument("--direction-radii", type=float, nargs="+", default=[], metavar="R",
+                   help="the greedy hierarchy towards end goals R m from the start in 8 directions (2 episodes each)")
     p.add_argument("--rnd-maps", action="store_true",
                    help="per RND phase: the new region against the states visited before it (from maps/), then stop")
     p.add_argument("--far", type=float, default=10.0, help="--rnd-maps: distance (m) beyond which a cell counts as far from the visits (default: 10)")
@@ -55,6 +58,8 @@ if __name__ == "__main__":
         p.error(f"--path-distances must be finite numbers >= 0, got {args.path_distances}")
     if not all(0 < d < float("inf") for d in args.distances):
         p.error(f"--distances must be finite numbers > 0, got {args.distances}")
+    if not all(0 < r < float("inf") for r in args.direction_radii):
+        p.error(f"--direction-radii must be finite numbers > 0, got {args.direction_radii}")
     if not all(0 <= r < float("inf") for r in args.heading_radii):
         p.error(f"--heading-radii must be finite numbers >= 0, got {args.heading_radii}")
     if not 0 < args.far < float("inf"):
@@ -135,6 +140,11 @@ if __name__ == "__main__":
         progress = sum(r["progress"] for r in res) / len(res)
         reached = sum(r["reached"] for r in res) / len(res)
         print(f"  d = {d:g} m: progress {progress:.2f} m, reached {reached:.2f}")
+    for radius in args.direction_radii:
+        print(f"greedy hierarchy (test mode) towards end goals {radius:g} m from the start:")
+        centre = (0.0, 0.0) if layout is None else (layout.start.low + layout.start.high) / 2
+        for r in direction_reach(trainer.collector, radius, start=centre):
+            print(f"  {r['angle']:5.0f} deg: success {r['success']:.2f}, closest {r['closest_distance']:.1f} m")
     if args.path_distances:
         print("greedy hierarchy (test mode) towards visited goals at a path distance d from the start:")
         for r in path_reach(trainer.collector, layout, args.path_distances, goals=args.goals, allowed=visited):

@@ -11,7 +11,8 @@ import hacx_envs
 from hacx_envs import layouts
 from hacx_torchrl import GoalEnv, Hierarchy, HierarchyConfig, TransitionType, level_key, preset
 from hacx_torchrl import HierarchicalCollector
-from hacx_torchrl.diagnostics import (actor_saturation, critic_saturation, greedy_reach, heading_by_position,
+from hacx_torchrl.diagnostics import (actor_saturation, critic_saturation, direction_reach, greedy_reach,
+                                      heading_by_position,
                                       hindsight_goal_stats, novelty_coverage,
                                       path_reach,
                                       q_action_spread, subgoal_distance, subgoal_walls, visited_frontier,
@@ -270,3 +271,23 @@ def test_heading_by_position_scores_the_greedy_force_against_the_subgoal_directi
     with pytest.raises(ValueError, match="2-d force"):
         ant = GoalEnv(hacx_envs.load("ant", "four_rooms"))
         heading_by_position(Hierarchy(preset("hac", levels=2), ant.hierarchy_spec), [0.0])
+
+
+def test_direction_reach_tests_the_hierarchy_on_goals_around_the_start(monkeypatch):
+    env = GoalEnv(hacx_envs.load("point", "open_field"))
+    col = HierarchicalCollector(env, Hierarchy(preset("hac", levels=2, horizon=5), env.hierarchy_spec), frames_per_batch=1)
+    asked = []
+
+    def evaluate(n, goals):  # succeeds only towards +y, as a hierarchy that learned one direction
+        asked.append((n, goals.copy()))
+        hit = goals[0, 1] > 11.0
+        return TensorDict({"success": torch.tensor([hit] * n), "closest_distance": torch.tensor([0.1 if hit else 7.0] * n)}, [n])
+
+    monkeypatch.setattr(col, "evaluate", evaluate)
+    rows = direction_reach(col, 10.0, directions=4, trials=3, start=(1.0, 2.0))
+    assert [r["angle"] for r in rows] == [0.0, 90.0, 180.0, 270.0]
+    np.testing.assert_allclose(np.concatenate([g for _, g in asked]), [[11, 2], [1, 12], [-9, 2], [1, -8]], atol=1e-9)
+    assert {n for n, _ in asked} == {3}
+    assert [r["success"] for r in rows] == [0.0, 1.0, 0.0, 0.0] and rows[1]["closest_distance"] == pytest.approx(0.1)
+    with pytest.raises(ValueError, match="radius > 0"):
+        direction_reach(col, 0.0)

@@ -155,6 +155,7 @@ INSPECT_CASES = [
     (["diagnose.py", "{run}", "--distances", "nan"], "--distances must be finite numbers > 0"),
     (["diagnose.py", "{run}", "--far", "inf"], "--far must be a finite number > 0"),
     (["diagnose.py", "{run}", "--heading-radii", "-1"], "--heading-radii must be finite numbers >= 0"),
+    (["diagnose.py", "{run}", "--direction-radii", "0"], "--direction-radii must be finite numbers > 0"),
     (["diagnose.py", "{run}", "--rnd-maps"], "has no maps/phase_<k>.npz (not an RND run"),
     (["video.py", "{run}", "--out", "{tmp}/x.gif", "--size", "-5"], "--size must be in [16, 4096]"),
     (["video.py", "{run}", "--out", "{tmp}/x.gif", "--stride", "0"], "--stride must be >= 1"),
