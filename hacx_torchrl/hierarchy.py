@@ -208,7 +208,6 @@ class Hierarchy(TensorDictModuleBase):
         kinds = config.per_level("exploration")
         levels = []
         state_scale = spec.state_scale() if config.input_scale != "raw" else None
-        state_only = config.input_scale == "state"
         relative = config.goal_input == "relative"
         proj = {name: spec.linear_projection(name) for name in ("end_goal", "subgoal")} if relative else {}
         for i in range(k):
@@ -218,10 +217,8 @@ class Hierarchy(TensorDictModuleBase):
             scale = None
             if state_scale is not None:
                 scale = (state_scale, goal_space.scale, np.ones(len(low)) if i == 0 else spec.subgoal.scale)
-                if state_only:
-                    scale = (state_scale, np.ones(goal_space.dim), np.ones(len(low)))
-                elif config.input_scale == "upper" and i == 0:
-                    scale = (state_scale, np.ones(goal_space.dim), np.ones(len(low)))
+                if config.input_scale == "state" or (config.input_scale == "upper" and i == 0):
+                    scale = (state_scale, np.ones(goal_space.dim), np.ones(len(low)))  # goal, action in metres
             levels.append(
                 Level(
                     i,
