@@ -9,9 +9,15 @@ episode and the ratio. Needs quiet cores (pause trainings with SIGSTOP).
     OMP_NUM_THREADS=1 python benchmarks/overlap_threads.py four_rooms hac 3          # ant
     OMP_NUM_THREADS=1 N=3 python benchmarks/overlap_threads.py spiral_maze hacx 4 point
 """
-import os, sys, time, tempfile, logging, json
+import logging
+import os
+import sys
+import tempfile
+import time
 from concurrent.futures import ThreadPoolExecutor
+
 import torch
+
 torch.set_num_threads(1)
 logging.getLogger("torchrl").setLevel(logging.WARNING)
 from hacx_torchrl import experiment

@@ -114,21 +114,16 @@ class GoalActor(nn.Module):
         return _NumpyActor(self)
 
 
+def _numpy(t: torch.Tensor | None) -> np.ndarray | None:
+    return None if t is None else t.detach().cpu().double().numpy().copy()
+
+
 class _NumpyActor:
     def __init__(self, actor: GoalActor) -> None:
-        with torch.no_grad():
-            self.layers = [
-                (m.weight.detach().cpu().double().numpy().T.copy(), m.bias.detach().cpu().double().numpy().copy())
-                for m in actor.net.modules()
-                if isinstance(m, nn.Linear)
-            ]
-            self.half_range = actor.half_range.cpu().double().numpy().copy()
-            self.offset = actor.offset.cpu().double().numpy().copy()
-            def copy(t):
-                return None if t is None else t.cpu().double().numpy().copy()
-
-            self.in_scale = copy(actor.in_scale)
-            self.goal_proj, self.goal_proj_offset = copy(actor.goal_proj), copy(actor.goal_proj_offset)
+        self.layers = [(_numpy(m.weight).T.copy(), _numpy(m.bias)) for m in actor.net.modules() if isinstance(m, nn.Linear)]
+        self.half_range, self.offset = _numpy(actor.half_range), _numpy(actor.offset)
+        self.in_scale = _numpy(actor.in_scale)
+        self.goal_proj, self.goal_proj_offset = _numpy(actor.goal_proj), _numpy(actor.goal_proj_offset)
         self.goal_dim = actor.goal_dim
 
     def __call__(self, observation: np.ndarray, goal: np.ndarray | None) -> np.ndarray:
