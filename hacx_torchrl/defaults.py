@@ -67,6 +67,13 @@ EXPLORE_CRITICS = ("sigmoid", "linear")
 # get no gradient (measured: docs/results.md "pi_e's critic at the floor"). linear: -q_init +
 # MLP(.), targets still clipped to [-H, 0].
 EXPLORE_CRITIC = "sigmoid"
+EXPLORE_REWARDS = ("current", "stored")
+# When pi_e's RND reward is judged. current: at every sample, by the current predictor (rows of
+# past phases read -1 once their states are learned). stored: once, when the row is stored, by
+# the predictor of its phase, and kept with the row (HAC's code stores rewards with the
+# transition). Measured on the slow-point open field: with "current" a phase's rows are ~2 % of
+# pi_e's buffer, so its sampled "new" share is ~0.0005 (docs/results.md "When pi_e's reward is judged").
+EXPLORE_REWARD = "current"
 RND_EPSILON = 0.5  # this project: novelty threshold, in units of the target codes' spread (RNDCurriculum)
 RND_UPDATE_STEPS = 500  # this project: Adam steps of the end-of-phase "large update" (the paper gives no size)
 

@@ -103,6 +103,9 @@ class RunConfig:
     explore_critic: str = _field(D.EXPLORE_CRITIC, "HACx/rnd: pi_e's critic output: sigmoid (HAC's bounded critic; "
                                  "it saturates at -H when no row reaches a new state) or linear (targets still "
                                  "clipped to [-H, 0])", choices=D.EXPLORE_CRITICS)
+    explore_reward: str = _field(D.EXPLORE_REWARD, "HACx/rnd: when pi_e's RND reward is judged: current (at "
+                                 "every sample, by the current predictor) or stored (once, when the row is stored, "
+                                 "by its phase's predictor; HAC's code stores rewards)", choices=D.EXPLORE_REWARDS)
     input_scale: str = _field(D.INPUT_SCALE, "the networks' inputs: raw (HAC's) or bounds (positions and other "
                               "bounded coordinates divided by max(|low|, |high|, 1) of their goal space; measured on "
                               "the 450 m open field: the top level's critic stays off its floor, level 0's saturates "

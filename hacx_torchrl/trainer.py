@@ -55,6 +55,10 @@ class TrainerConfig:
             the RND curriculum stays on the CPU.
         learn_threads: threads for the learning step's independent parts (each level's updates;
             the RND update then pi_e's); the result does not depend on it (1: all in order).
+        explore_reward: when pi_e's RND reward is judged (``D.EXPLORE_REWARDS``): ``"current"``
+            recomputes it at every sample with the current predictor; ``"stored"`` judges each
+            row once when it is stored, with its phase's predictor, and keeps it (HAC's code
+            stores rewards with the transition).
         map_resolution: cell size (goal-space units, metres for (x, y)) of the visitation
             map: the CSV's ``visited_cells`` counts the distinct cells reached so far, and
             with an RND curriculum ``maps/phase_<k>.npz`` keeps each phase's RND goal map
@@ -78,6 +82,7 @@ class TrainerConfig:
     seed: int = 0
     device: str = "cpu"
     learn_threads: int = 1  # 2 threads measured slower on 2 quiet cores (docs/benchmarks.md)
+    explore_reward: str = D.EXPLORE_REWARD
     map_resolution: float = D.MAP_RESOLUTION
     progress: bool = True
 
@@ -101,6 +106,8 @@ class TrainerConfig:
             v = getattr(self, name)
             if not _is_real(v) or not math.isfinite(v) or v <= 0:
                 bad(name, "a finite number > 0")
+        if self.explore_reward not in D.EXPLORE_REWARDS:
+            bad("explore_reward", " or ".join(map(repr, D.EXPLORE_REWARDS)))
         try:
             torch.device(self.device)
         except (RuntimeError, TypeError):
@@ -108,17 +115,20 @@ class TrainerConfig:
         return self
 
 
-def exploration_batch(batch: TensorDictBase, rnd: RNDCurriculum) -> TensorDictBase:
-    """HACx's Future/Present Exploration MDP rewards for pi_e, recomputed with the current RND phase.
+def exploration_batch(batch: TensorDictBase, rnd: RNDCurriculum, *, stored: bool = False) -> TensorDictBase:
+    """HACx's Future/Present Exploration MDP rewards for pi_e, by default recomputed with the current RND phase.
 
     Hindsight-action rows get 0 if the state reached is "new", else -1, and stop
     bootstrapping where new (reaching a new region ends the exploration task, like a
     goal: this project's choice, the paper's UMDP convention); subgoal-test rows keep
-    their penalty -H.
+    their penalty -H. With ``stored=True`` the rows' own ``rnd.out_keys[0]`` (written by
+    ``rnd`` when they were stored, ``TrainerConfig.explore_reward="stored"``) is used instead.
     """
     penalty = (batch.get("transition_type") == int(TransitionType.SUBGOAL_TEST)).unsqueeze(-1)
     reward = batch.get(("next", "reward"))
-    r_new = rnd(batch).get(rnd.out_keys[0]).to(reward.device)  # the curriculum's replay path; the RND may sit on another device
+    if not stored:
+        batch = rnd(batch)  # the curriculum's replay path
+    r_new = batch.get(rnd.out_keys[0]).to(reward.device)  # the RND may sit on another device
     batch.set(("next", "reward"), torch.where(penalty, reward, r_new))
     batch.set(("next", "no_bootstrap"), penalty | (r_new == 0))
     return batch
@@ -353,7 +363,10 @@ class Trainer:
                 td = part[level_key(top)]
                 keep = td["transition_type"] != int(TransitionType.HINDSIGHT_GOAL)
                 if keep.any():
-                    self.explore_buffer.extend(td[keep].to(self.device))
+                    rows = td[keep]
+                    if self.config.explore_reward == "stored":
+                        rows = self.rnd(rows)  # judged now, by this phase's predictor (updated in learn())
+                    self.explore_buffer.extend(rows.to(self.device))
                 self.rnd.record(visited)
                 self._rnd_pending += part["episodes"].numel()  # counted (and a phase ended) in learn()
 
@@ -419,7 +432,7 @@ class Trainer:
         def curriculum_then_explorer() -> dict[str, float]:
             out = self._end_rnd_episodes()
             if explore:
-                rows = exploration_batch(_gather(*idx_e), self.rnd)
+                rows = exploration_batch(_gather(*idx_e), self.rnd, stored=cfg.explore_reward == "stored")
                 # share of sampled rows that reached a "new" state: pi_e's only positive signal
                 new = float((rows.get(("next", "reward")) == 0).float().mean())
                 out.update({**self._run_updates("explore", self.explorer, None, rows), "new_frac/explore": new})

@@ -13,13 +13,15 @@ from hacx_torchrl import GoalEnv, Hierarchy, Trainer, TrainerConfig, exploration
 from hacx_torchrl import TransitionType
 
 
-def make_trainer(run_dir, method="hacx", episodes=6, checkpoint_every=3, phase_episodes=2, **preset_overrides):
+def make_trainer(run_dir, method="hacx", episodes=6, checkpoint_every=3, phase_episodes=2, explore_reward="current",
+                 **preset_overrides):
     torch.manual_seed(0)
     env = GoalEnv(hacx_envs.load("point", "reacher", task_kwargs={"random": 0}))
     agent = Hierarchy(preset(method, levels=2, horizon=5, **preset_overrides), env.hierarchy_spec)
     cfg = TrainerConfig(
         episodes=episodes, pretrain_episodes=1, updates=2, batch_size=32, min_buffer=10, eval_every=3,
         test_episodes=2, checkpoint_every=checkpoint_every, max_buffer_size=5000, progress=False, seed=0,
+        explore_reward=explore_reward,
     )
     rnd = None
     if agent.config.explores:
@@ -82,11 +84,52 @@ def test_exploration_batch_uses_current_rnd_and_keeps_penalties():
     assert b["next", "no_bootstrap"].squeeze(-1).tolist() == [False, False, True, False, True, True, True, True]
 
 
+def test_exploration_batch_stored_uses_the_rows_own_reward():
+    from tensordict import TensorDict
+
+    rnd = RNDCurriculum(input_low=[-10, -10], input_high=[10, 10], seed=0)  # phase 0: every point new
+    types = torch.tensor([0, 2, 0, 0])
+    stored = torch.tensor([[-1.0], [0.0], [0.0], [-1.0]])  # what the rows' phases said, not what rnd says now
+    b = TensorDict(
+        {"transition_type": types, "next": {"achieved_goal": torch.zeros(4, 2), "reward": torch.full((4, 1), -5.0),
+                                            "no_bootstrap": torch.zeros(4, 1, dtype=torch.bool),
+                                            "exploration_reward": stored}},
+        [4],
+    )
+    exploration_batch(b, rnd, stored=True)
+    assert b["next", "reward"].squeeze(-1).tolist() == [-1.0, -5.0, 0.0, -1.0]  # the penalty row keeps -H
+    assert b["next", "no_bootstrap"].squeeze(-1).tolist() == [False, True, True, False]
+    exploration_batch(b, rnd)  # recomputed: phase 0 calls every state new
+    assert b["next", "reward"].squeeze(-1).tolist() == [0.0, -5.0, 0.0, 0.0]
+
+
+def test_stored_explore_reward_is_judged_when_stored(tmp_path):
+    # Episodes 0-1 are stored while every state is new (phase 0); then nothing is new
+    # (epsilon = inf). "stored" rows keep the verdict they were stored under; "current" re-judges.
+    t = make_trainer(tmp_path, "hacx", episodes=2, phase_episodes=100, explore_reward="stored")
+    t.train()
+    n_early = len(t.explore_buffer)
+    t.rnd.epsilon = float("inf")
+    t.config.episodes = 4
+    t.train()
+    rows = t.explore_buffer.storage[: len(t.explore_buffer)]  # in insertion order (far below capacity)
+    early = torch.arange(len(rows)) < n_early
+    assert early.any() and (~early).any()
+    r = rows["next", "exploration_reward"].squeeze(-1)
+    assert r[early].eq(0).all() and r[~early].eq(-1).all()
+    sampled = exploration_batch(rows.clone(), t.rnd, stored=True)
+    ha = rows["transition_type"] == int(TransitionType.HINDSIGHT_ACTION)
+    assert sampled["next", "reward"].squeeze(-1)[ha & early].eq(0).all()
+    assert exploration_batch(rows.clone(), t.rnd)["next", "reward"].squeeze(-1)[ha].eq(-1).all()
+
+
 def test_bad_config():
     with pytest.raises(ValueError, match="episodes"):
         TrainerConfig(episodes=-1).validate()
     with pytest.raises(ValueError, match="batch_size"):
         TrainerConfig(batch_size=0).validate()
+    with pytest.raises(ValueError, match="explore_reward must be 'current' or 'stored'"):
+        TrainerConfig(explore_reward="later")
 
 
 def test_exploration_metrics_logged(tmp_path):

@@ -94,10 +94,11 @@ def test_noise_random_and_pretrain_flags_reach_the_run(tmp_path):
     parser = build_parser("reacher")
     argv = ["--walker", "point", "--levels", "2", "--noise", "0.1", "0.3", "--random-action-prob", "0.2", "--pretrain", "0",
             "--subgoal-velocity", "on", "--rnd-update-steps", "50", "--rnd-epsilon", "0.3", "--explore-critic", "linear",
-            "--input-scale", "bounds", "--goal-input", "relative"]
+            "--input-scale", "bounds", "--goal-input", "relative", "--explore-reward", "stored"]
     [config] = configs_from_args(parser, parser.parse_args(argv), "reacher")
     trainer = build_run(config, str(tmp_path / "run"))
     assert (trainer.rnd.update_steps, trainer.rnd.epsilon) == (50, 0.3)
+    assert trainer.config.explore_reward == "stored"
     top = trainer.agent.levels[-1]
     assert top.explore_critic.module.output == "linear" and top.critic.module.output == "sigmoid"  # pi_e's only
     assert top.critic.module.in_scale is not None and trainer.agent.levels[0].actor.module.in_scale is not None
@@ -115,19 +116,22 @@ def test_noise_random_and_pretrain_flags_reach_the_run(tmp_path):
     rnd = build_run(defaults, str(tmp_path / "default")).rnd  # one source: the flags' defaults are the class's
     assert (rnd.update_steps, rnd.epsilon) == (D.RND_UPDATE_STEPS, D.RND_EPSILON)
     assert build_run(defaults, str(tmp_path / "default")).agent.levels[-1].explore_critic.module.output == "sigmoid"
+    assert build_run(defaults, str(tmp_path / "default")).config.explore_reward == D.EXPLORE_REWARD == "current"
     assert build_run(defaults, str(tmp_path / "default")).agent.levels[0].critic.module.in_scale is None  # HAC's raw
     assert build_run(defaults, str(tmp_path / "default")).agent.levels[0].actor.module.goal_proj is None  # absolute
     assert (RNDCurriculum(input_low=[0.0], input_high=[1.0]).update_steps, defaults.rnd_epsilon) == (500, 0.5)
     # a run made before these flags existed (no such fields in its config.json) still resumes
     old = {k: v for k, v in defaults.to_dict().items()
            if k not in ("noise", "random_action_prob", "pretrain", "subgoal_velocity", "checkpoint_every",
-                         "rnd_update_steps", "rnd_epsilon", "explore_critic", "input_scale", "goal_input")}
+                         "rnd_update_steps", "rnd_epsilon", "explore_critic", "input_scale", "goal_input",
+                         "explore_reward")}
     (tmp_path / "old").mkdir()
     (tmp_path / "old" / "config.json").write_text(json.dumps(old))
     _claim(parser, str(tmp_path / "old"), defaults, resume=True)  # no SystemExit
     rebuilt = rebuild_run(str(tmp_path / "old"))  # what video.py and diagnose.py do with a saved run
     assert rebuilt.config.pretrain_episodes == 25 and rebuilt.env.hierarchy_spec.subgoal.dim == 2
     assert rebuilt.agent.levels[-1].explore_critic.module.output == "sigmoid"  # the old runs' critic
+    assert rebuilt.config.explore_reward == "current"  # and their reward, recomputed at every sample
 
 
 def test_out_folder_holding_another_run_is_refused(tmp_path):
