@@ -18,13 +18,15 @@ from tensordict import TensorDictBase
 
 from hacx_envs import layouts
 from hacx_envs.goal_spec import GoalSpace
+from hacx_torchrl.collector import level_key
 from hacx_torchrl.goal_env import GoalEnv
 from hacx_torchrl.hierarchy import Hierarchy
 from hacx_torchrl.transition import TransitionType
 
 __all__ = ["level_goal_space", "hindsight_goal_stats", "actor_saturation", "q_action_spread", "greedy_reach",
            "walking_speed", "path_reach", "visited_frontier", "subgoal_distance",
-           "subgoal_walls", "critic_saturation", "novelty_coverage", "heading_by_position", "direction_reach"]
+           "subgoal_walls", "critic_saturation", "novelty_coverage", "heading_by_position", "direction_reach",
+           "attempt_novelty"]
 
 
 def _check_index(agent: Hierarchy, index: int) -> None:
@@ -391,6 +393,48 @@ def direction_reach(collector, radius: float, *, directions: int = 8, trials: in
         ep = collector.evaluate(trials, goals=goal[None])
         out.append({"angle": float(np.degrees(angle)), "success": float(ep["success"].float().mean()),
                     "closest_distance": float(ep["closest_distance"].mean())})
+    return out
+
+
+def attempt_novelty(collector, is_new: Callable[[torch.Tensor], torch.Tensor], *, episodes: int = 10,
+                    ) -> dict[str, dict[str, float]]:
+    """Do the top level's attempts in training episodes end in, or pass through, "new" states?
+
+    Runs ``episodes`` training episodes of ``collector`` (exploration noise on, nothing learned;
+    it consumes the collector's episode count and random stream) and cuts each episode's
+    primitive trace at the end of each top-level attempt (its hindsight-action row's
+    ``("next", "achieved_goal")``). ``is_new(points) -> bool tensor`` judges the end-goal
+    projections, e.g. ``RNDCurriculum.is_new``. Returns per driver of the top level
+    (``"pi_e"``, ``"pi_g"``; only those that drove): ``attempts``, ``end_new`` (share of
+    attempts whose last state is new: pi_e's reward), ``through_new`` (share with any new
+    state on the way), ``new_steps`` (share of their states that are new),
+    ``displacement`` (median straight-line distance from the attempt's first to last state)
+    and ``actions`` (median primitive actions per attempt).
+    """
+    if episodes < 1:
+        raise ValueError(f"attempt_novelty: episodes must be >= 1, got {episodes}")
+    rows: dict[str, list[tuple[float, ...]]] = {"pi_e": [], "pi_g": []}
+    for _ in range(episodes):
+        batch = collector.rollout()
+        trace = batch["visited", "achieved_goal"]
+        new = is_new(trace).reshape(-1).bool()
+        top = batch[level_key(collector.agent.num_levels - 1)]
+        ends = top["next", "achieved_goal"][top["transition_type"] == int(TransitionType.HINDSIGHT_ACTION)]
+        driver = "pi_e" if bool(batch["episodes", "explore"][0]) else "pi_g"
+        start = 0
+        for end_goal in ends:  # attempts in order; each ends at the first matching state after the last end
+            end = start + 1 + int((trace[start + 1:] == end_goal).all(-1).nonzero()[0])
+            seg = new[start + 1:end + 1]
+            rows[driver].append((float(new[end]), float(seg.any()), float(seg.float().mean()),
+                                 float(torch.linalg.vector_norm(trace[end] - trace[start])), float(end - start)))
+            start = end
+    out = {}
+    for driver, r in rows.items():
+        if r:
+            a = np.asarray(r)
+            out[driver] = {"attempts": len(a), "end_new": float(a[:, 0].mean()), "through_new": float(a[:, 1].mean()),
+                           "new_steps": float(a[:, 2].mean()), "displacement": float(np.median(a[:, 3])),
+                           "actions": float(np.median(a[:, 4]))}
     return out
 
 

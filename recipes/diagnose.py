@@ -26,7 +26,7 @@ import numpy as np
 
 import torch
 
-from hacx_torchrl.diagnostics import (actor_saturation, critic_saturation, direction_reach, greedy_reach,
+from hacx_torchrl.diagnostics import (actor_saturation, attempt_novelty, critic_saturation, direction_reach, greedy_reach,
                                       heading_by_position,
                                       hindsight_goal_stats, path_reach,
                                       novelty_coverage, q_action_spread, subgoal_distance,
@@ -50,6 +50,9 @@ if __name__ == "__main__":
                    help="the greedy hierarchy towards end goals R m from the start in 8 directions (2 episodes each)")
     p.add_argument("--rnd-maps", action="store_true",
                    help="per RND phase: the new region against the states visited before it (from maps/), then stop")
+    p.add_argument("--attempts", type=int, default=0, metavar="N",
+                   help="HACx/rnd: N training episodes (nothing learned): do the top level's attempts end in, or pass "
+                        "through, states the run's current RND calls new? then stop")
     p.add_argument("--far", type=float, default=10.0, help="--rnd-maps: distance (m) beyond which a cell counts as far from the visits (default: 10)")
     args = p.parse_args()
     if args.samples < 1 or args.trials < 1 or args.goals < 1:
@@ -62,6 +65,8 @@ if __name__ == "__main__":
         p.error(f"--direction-radii must be finite numbers > 0, got {args.direction_radii}")
     if not all(0 <= r < float("inf") for r in args.heading_radii):
         p.error(f"--heading-radii must be finite numbers >= 0, got {args.heading_radii}")
+    if args.attempts < 0:
+        p.error(f"--attempts must be >= 0, got {args.attempts}")
     if not 0 < args.far < float("inf"):
         p.error(f"--far must be a finite number > 0, got {args.far}")
     torch.set_num_threads(1)
@@ -81,6 +86,15 @@ if __name__ == "__main__":
         for h in heading_by_position(agent, args.heading_radii):
             print(f"  R = {h['radius']:g} m: cos(action, subgoal direction) median {h['cos_median']:+.2f}, "
                   f"share > 0.7: {h['aligned']:.2f}")
+    if args.attempts:
+        if trainer.rnd is None:
+            p.error("--attempts: the run has no RND curriculum (methods hacx and rnd have one)")
+        print(f"top-level attempts of {args.attempts} training episodes, judged by the current RND (phase {trainer.rnd.phase}):")
+        for driver, a in attempt_novelty(trainer.collector, trainer.rnd.is_new, episodes=args.attempts).items():
+            print(f"  {driver}: {a['attempts']} attempts; end new {a['end_new']:.3f}, through new {a['through_new']:.3f}, "
+                  f"new share of their states {a['new_steps']:.3f}; median displacement {a['displacement']:.1f} m "
+                  f"in {a['actions']:.0f} actions")
+        raise SystemExit(0)
     if args.rnd_maps:
         files = sorted(glob.glob(os.path.join(args.run, "maps", "phase_*.npz")), key=lambda f: int(f.split("_")[-1][:-4]))
         if not files:

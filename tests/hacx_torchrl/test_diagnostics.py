@@ -11,7 +11,7 @@ import hacx_envs
 from hacx_envs import layouts
 from hacx_torchrl import GoalEnv, Hierarchy, HierarchyConfig, TransitionType, level_key, preset
 from hacx_torchrl import HierarchicalCollector
-from hacx_torchrl.diagnostics import (actor_saturation, critic_saturation, direction_reach, greedy_reach,
+from hacx_torchrl.diagnostics import (actor_saturation, attempt_novelty, critic_saturation, direction_reach, greedy_reach,
                                       heading_by_position,
                                       hindsight_goal_stats, novelty_coverage,
                                       path_reach,
@@ -291,3 +291,20 @@ def test_direction_reach_tests_the_hierarchy_on_goals_around_the_start(monkeypat
     assert [r["success"] for r in rows] == [0.0, 1.0, 0.0, 0.0] and rows[1]["closest_distance"] == pytest.approx(0.1)
     with pytest.raises(ValueError, match="radius > 0"):
         direction_reach(col, 0.0)
+
+
+def test_attempt_novelty_cuts_the_trace_at_each_top_level_attempt():
+    # Scripted (test_collector.make): the top level proposes x + 1, level 0 steps 0.3, H = 2 per
+    # level, pi_e drives (tau = 1). Attempt 1: 0 -> 0.3 -> 0.6 (subgoal 1 reached within 0.5);
+    # attempt 2: 0.6 -> 0.9 -> 1.2. "New" only in (0.8, 1.0): attempt 2 passes through a new
+    # state (0.9) but ends in a known one (1.2), so pi_e's reward would be -1 for both.
+    col = make(goal=100.0, bottom=lambda s, g: 0.3, explore=True)
+    out = attempt_novelty(col, lambda x: (x[..., 0] > 0.8) & (x[..., 0] < 1.0), episodes=2)
+    assert set(out) == {"pi_e"}
+    e = out["pi_e"]
+    assert (e["attempts"], e["end_new"], e["through_new"], e["new_steps"]) == (4, 0.0, 0.5, 0.25)
+    assert e["displacement"] == pytest.approx(0.6) and e["actions"] == 2
+    out = attempt_novelty(col, lambda x: x[..., 0] > 1.0, episodes=1)  # the second attempt's end
+    assert out["pi_e"]["end_new"] == 0.5 and out["pi_e"]["through_new"] == 0.5
+    with pytest.raises(ValueError, match="episodes"):
+        attempt_novelty(col, lambda x: x[..., 0] > 0, episodes=0)

@@ -158,6 +158,8 @@ INSPECT_CASES = [
     (["diagnose.py", "{run}", "--heading-radii", "-1"], "--heading-radii must be finite numbers >= 0"),
     (["diagnose.py", "{run}", "--direction-radii", "0"], "--direction-radii must be finite numbers > 0"),
     (["diagnose.py", "{run}", "--rnd-maps"], "has no maps/phase_<k>.npz (not an RND run"),
+    (["diagnose.py", "{run}", "--attempts", "-1"], "--attempts must be >= 0"),
+    (["diagnose.py", "{run}", "--attempts", "1"], "--attempts: the run has no RND curriculum"),
     (["video.py", "{run}", "--out", "{tmp}/x.gif", "--size", "-5"], "--size must be in [16, 4096]"),
     (["video.py", "{run}", "--out", "{tmp}/x.gif", "--stride", "0"], "--stride must be >= 1"),
     (["video.py", "{run}", "--out", "/missing/dir/x.gif"], "--out: the folder of /missing/dir/x.gif does not exist"),

@@ -49,6 +49,9 @@ def test_each_recipe_runs_a_tiny_budget(tmp_path, task):
         lines = maps.stdout.splitlines()
         assert "new share beyond 5 m" in lines[1] and len(lines) == 3 and lines[2].split()[:2] == ["1", "1"], maps.stdout
         assert 0 < float(lines[2].split()[3]) <= 1  # new share
+        att = run("diagnose.py", str(tmp_path / "run"), "--attempts", "1")
+        assert att.returncode == 0, att.stderr[-2000:]
+        assert "attempts; end new" in att.stdout.splitlines()[-1], att.stdout
     if method == "hac":  # the diagnostics of the saved run: one row per level, then the greedy reach
         diag = run("diagnose.py", str(tmp_path / "run"), "--samples", "64", "--trials", "1", "--distances", "1",
                    "--path-distances", "0", "1000", "--goals", "1")
