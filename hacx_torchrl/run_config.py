@@ -207,8 +207,9 @@ class RunConfig:
         """A config read from ``config.json``; fields an older file lacks take the values they had then.
 
         Those are ``None`` (the preset's or the domain's default) for the exploration flags,
-        ``subgoal_velocity`` and ``rooms`` (four_rooms was the paper's diagonal task), and
-        the field's default otherwise. Unknown fields (a newer version's) are refused.
+        ``subgoal_velocity`` and ``rooms`` (four_rooms was the paper's diagonal task),
+        ``"current"`` for ``explore_reward`` (the only rule before the field), and the field's
+        default otherwise. Unknown fields (a newer version's) are refused.
         """
         if not isinstance(data, dict):
             raise ConfigError("config", f"must be a JSON object, got {type(data).__name__}", label="config")
@@ -217,6 +218,7 @@ class RunConfig:
         if unknown:
             raise ConfigError("config", f"has fields this version does not know: {unknown}", label="config")
         data = dict(data)
+        data.setdefault("explore_reward", "current")  # whatever the default becomes
         if isinstance(data.get("noise"), list):
             data["noise"] = tuple(data["noise"])
         return cls(**data)
