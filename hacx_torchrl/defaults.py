@@ -32,8 +32,12 @@ CHAC_ETA = 0.5  # CHAC: weight of the extrinsic reward
 # Measured with relative goals on the open field: level 0 then heads for its subgoal
 # everywhere (cos +0.95 at 0-200 m), but the upper levels' raw offsets of hundreds of metres
 # pin their critics at the -H floor (z median +500 to +2,700 at 250-350 episodes).
-# upper: "bounds" for every input except level 0's goal, which stays in metres.
-INPUT_SCALES = ("raw", "bounds", "state", "upper")
+# upper: "bounds" for every input except level 0's goal, which stays in metres. Measured
+# (relative goals, open field): level 0 heads everywhere, but level 1's critic saturates
+# (z +33 to +107, greedy subgoals 24-83 m away where it reaches 2 m): its few-metre offsets
+# enter as ~0.01. levels: the state as "bounds", level i's goal and subgoal action divided by
+# min(bound, H_0 * ... * H_{i-1}) (1, 10, 100, 225 on the open field with H = 10).
+INPUT_SCALES = ("raw", "bounds", "state", "upper", "levels")
 INPUT_SCALE = "raw"
 # How goals (and, above level 0, subgoal actions in the critics) enter the networks.
 # absolute: HAC's. relative: as offsets g - project(s) from where the state is, so that a

@@ -46,8 +46,10 @@ class HierarchyConfig:
         input_scale: the networks' inputs, ``"raw"`` (HAC's), ``"bounds"`` (coordinates
             divided by their goal space's ``scale``: ``HierarchySpec.state_scale``,
             ``GoalSpace.scale``), ``"state"`` (only the state's; goals and actions as they
-            are, for ``goal_input="relative"``) or ``"upper"`` (``"bounds"`` except level 0's
-            goal, which stays in metres): this project's options.
+            are, for ``goal_input="relative"``), ``"upper"`` (``"bounds"`` except level 0's
+            goal, which stays in metres) or ``"levels"`` (the state as ``"bounds"``; level i's
+            goal and subgoal action divided by ``min(scale, H**i)``, i.e. in units of about
+            its own reach): this project's options.
         goal_input: ``"absolute"`` (HAC's) or ``"relative"``: every goal, and above level 0
             every subgoal action a critic reads, enters as an offset from the state's
             projection into its space (``HierarchySpec.linear_projection``; this project's
@@ -219,6 +221,10 @@ class Hierarchy(TensorDictModuleBase):
                 scale = (state_scale, goal_space.scale, np.ones(len(low)) if i == 0 else spec.subgoal.scale)
                 if config.input_scale == "state" or (config.input_scale == "upper" and i == 0):
                     scale = (state_scale, np.ones(goal_space.dim), np.ones(len(low)))  # goal, action in metres
+                elif config.input_scale == "levels":  # level i's offsets in units of H**i (1 at level 0)
+                    reach = float(np.prod(horizons[:i]))
+                    scale = (state_scale, np.minimum(goal_space.scale, max(reach, 1.0)),
+                             np.ones(len(low)) if i == 0 else np.minimum(spec.subgoal.scale, max(reach, 1.0)))
             levels.append(
                 Level(
                     i,

@@ -110,7 +110,8 @@ class RunConfig:
                               "bounded coordinates divided by max(|low|, |high|, 1) of their goal space; measured on "
                               "the 450 m open field: the top level's critic stays off its floor, level 0's saturates "
                               "sooner), state (only the state's coordinates so divided; for --goal-input "
-                              "relative) or upper (bounds except level 0's goal, in metres)", choices=D.INPUT_SCALES)
+                              "relative), upper (bounds except level 0's goal, in metres) or levels (the state by the bounds, "
+                              "level i's goal and subgoal action by min(bound, H^i))", choices=D.INPUT_SCALES)
     goal_input: str = _field(D.GOAL_INPUT, "how goals (and subgoal actions in the critics) enter the networks: "
                              "absolute (HAC's) or relative (offsets from the state's projection into the goal's "
                              "space)", choices=D.GOAL_INPUTS)

@@ -73,6 +73,15 @@ def test_hierarchy_input_scale_bounds_scales_every_network_by_the_task_bounds():
     low, top = Hierarchy(preset("hacx", levels=2, input_scale="upper"), spec).levels  # bounds but level 0's goal
     assert low.actor.module.in_scale.tolist() == pos + [1.0, 1.0] and low.critic.module.in_scale.tolist() == pos + [1.0] * 4
     assert top.critic.module.in_scale.tolist() == pos + [225.0] * 4
+    # levels: level i's goal and subgoal action in units of H_0 * ... * H_{i-1}, capped by the bounds
+    levels = Hierarchy(preset("hacx", levels=4, horizon=10, input_scale="levels"), spec).levels
+    assert levels[0].critic.module.in_scale.tolist() == pos + [1.0] * 4
+    assert levels[1].critic.module.in_scale.tolist() == pos + [10.0] * 4
+    assert levels[2].actor.module.in_scale.tolist() == pos + [100.0] * 2
+    assert levels[3].critic.module.in_scale.tolist() == pos + [225.0] * 4
+    assert levels[3].explore_critic.module.in_scale.tolist() == pos + [225.0] * 2
+    mixed = Hierarchy(preset("hac", levels=3, horizon=[4, 5, 6], input_scale="levels"), spec).levels
+    assert mixed[2].critic.module.in_scale.tolist() == pos + [20.0] * 4  # 4 * 5: the actions below level 2
 
 
 def test_goal_projection_feeds_the_goal_as_an_offset_in_torch_and_in_the_numpy_snapshot():
