@@ -221,10 +221,10 @@ class Hierarchy(TensorDictModuleBase):
                 scale = (state_scale, goal_space.scale, np.ones(len(low)) if i == 0 else spec.subgoal.scale)
                 if config.input_scale == "state" or (config.input_scale == "upper" and i == 0):
                     scale = (state_scale, np.ones(goal_space.dim), np.ones(len(low)))  # goal, action in metres
-                elif config.input_scale == "levels":  # level i's offsets in units of H**i (1 at level 0)
+                elif config.input_scale == "levels":  # level i's offsets in units of H_0 * ... * H_{i-1} (1 at level 0)
                     reach = float(np.prod(horizons[:i]))
-                    scale = (state_scale, np.minimum(goal_space.scale, max(reach, 1.0)),
-                             np.ones(len(low)) if i == 0 else np.minimum(spec.subgoal.scale, max(reach, 1.0)))
+                    scale = (state_scale, np.minimum(goal_space.scale, reach),
+                             np.ones(len(low)) if i == 0 else np.minimum(spec.subgoal.scale, reach))
             levels.append(
                 Level(
                     i,
