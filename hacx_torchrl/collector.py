@@ -18,6 +18,7 @@ from torchrl.envs.utils import ExplorationType
 
 from hacx_torchrl.goal_env import GoalEnv
 from hacx_torchrl.hierarchy import Hierarchy
+from hacx_torchrl.level import action_box
 from hacx_torchrl.transition import TransitionType
 
 __all__ = ["HierarchicalCollector", "split_batch", "level_key"]
@@ -213,7 +214,9 @@ class HierarchicalCollector(Collector):
         self.horizon = [lvl.horizon for lvl in levels]
         self.low = [lvl.action_low.cpu().double().numpy() for lvl in levels]
         self.high = [lvl.action_high.cpu().double().numpy() for lvl in levels]
-        self.noise_std = [lvl.noise * (h - lo) / 2 for lvl, lo, h in zip(levels, self.low, self.high)]
+        self.box = [lvl.action_range for lvl in levels]  # None: the whole bounds; else (P, c, r) around the state
+        self.noise_std = [lvl.noise * ((h - lo) / 2 if b is None else b[2])
+                          for lvl, lo, h, b in zip(levels, self.low, self.high, self.box)]
         self.random_prob = [lvl.random_action_prob for lvl in levels]
         self.threshold = [spec.end_goal.threshold if i == k - 1 else spec.subgoal.threshold for i in range(k)]
         self.test_prob, self.tau, self.num_goals = cfg.subgoal_test_prob, cfg.tau, cfg.num_replay_goals
@@ -372,11 +375,12 @@ class HierarchicalCollector(Collector):
         if self._test or subgoal_test:
             return actor(state, goal), subgoal_test
         rng = self._rng
+        low, high = action_box(state, self.low[i], self.high[i], self.box[i])
         if rng.random() < self.random_prob[i]:
-            action = rng.uniform(self.low[i], self.high[i])
+            action = rng.uniform(low, high)
         else:
             action = actor(state, goal) + rng.normal(0.0, self.noise_std[i])
-            action = np.clip(action, self.low[i], self.high[i])
+            action = np.clip(action, low, high)
         return action, bool(rng.random() < self.test_prob)
 
     def _step(self, action: np.ndarray) -> np.ndarray:

@@ -87,8 +87,9 @@ def configs_from_args(parser: argparse.ArgumentParser, args: argparse.Namespace,
         parser.error(f"--seed: duplicate seeds in {args.seed}; give each seed once")
     given = {f.name: getattr(args, f.name) for f in dataclasses.fields(RunConfig) if hasattr(args, f.name)}
     given.pop("seed", None)
-    if given.get("noise") is not None:
-        given["noise"] = tuple(given["noise"])
+    for name in ("noise", "subgoal_range"):
+        if given.get(name) is not None:
+            given[name] = tuple(given[name])
     if task == "maze":
         try:
             with open(args.layout) as f:
@@ -153,7 +154,7 @@ def build_run(config: RunConfig, run_dir: str, *, progress: bool = True, device:
     # limit (as in the flat baseline of the HAC code), not the per-level H of a hierarchy.
     horizon = config.horizon if config.levels > 1 else env.hierarchy_spec.max_actions
     overrides = {"tau": config.tau, "explore_critic": config.explore_critic, "input_scale": config.input_scale,
-                 "goal_input": config.goal_input}
+                 "goal_input": config.goal_input, "subgoal_range": config.subgoal_range}
     if config.noise is not None:
         overrides["noise"] = config.noise[0] if len(config.noise) == 1 else list(config.noise)
     if config.random_action_prob is not None:

@@ -54,6 +54,11 @@ class HierarchyConfig:
             every subgoal action a critic reads, enters as an offset from the state's
             projection into its space (``HierarchySpec.linear_projection``; this project's
             option).
+        subgoal_range: where each level above 0 proposes subgoals: ``None`` (HAC's: anywhere
+            in the subgoal space) or ``k - 1`` values, levels 1 to k-1 bottom first, each a
+            half-width (goal-space units, e.g. metres) of the box around the state's projection
+            in which that level's actors propose (``None`` in the list: that level proposes
+            anywhere). Noise and random subgoals are then drawn in the box. This project's option.
         hidden: hidden layer sizes of every actor and critic (HAC: 3x64).
         gamma: discount (HAC: 0.98).
         q_bound: critic bound per level; ``None`` means H (HAC). A one-level agent
@@ -73,6 +78,7 @@ class HierarchyConfig:
     explore_critic: str = D.EXPLORE_CRITIC
     input_scale: str = D.INPUT_SCALE
     goal_input: str = D.GOAL_INPUT
+    subgoal_range: Sequence[float | None] | None = None
     hidden: Sequence[int] = D.HIDDEN
     gamma: float = D.GAMMA
     q_bound: float | Sequence[float] | None = None
@@ -112,6 +118,12 @@ class HierarchyConfig:
         if self.goal_input not in D.GOAL_INPUTS:
             raise ValueError(f"HierarchyConfig.goal_input: allowed values are {D.GOAL_INPUTS}, "
                              f"got {self.goal_input!r}")
+        if self.subgoal_range is not None:
+            sr = self.subgoal_range
+            if isinstance(sr, (str, int, float)) or len(list(sr)) != self.levels - 1 or not all(
+                    r is None or (_is_real(r) and math.isfinite(r) and r > 0) for r in sr):
+                raise ValueError(f"HierarchyConfig.subgoal_range: None or {self.levels - 1} values (levels 1 to "
+                                 f"{self.levels - 1}), each a number > 0 or None, got {sr!r}")
         for name in ("random_action_prob", "subgoal_test_prob", "tau", "eta"):
             v = getattr(self, name)
             if not _is_real(v) or not 0.0 <= v <= 1.0:
@@ -212,6 +224,7 @@ class Hierarchy(TensorDictModuleBase):
         state_scale = spec.state_scale() if config.input_scale != "raw" else None
         relative = config.goal_input == "relative"
         proj = {name: spec.linear_projection(name) for name in ("end_goal", "subgoal")} if relative else {}
+        ranges = [None, *config.subgoal_range] if config.subgoal_range is not None else [None] * k
         for i in range(k):
             goal_space = spec.end_goal if i == k - 1 else spec.subgoal
             low, high = (spec.action_low, spec.action_high) if i == 0 else (spec.subgoal.low, spec.subgoal.high)
@@ -242,6 +255,8 @@ class Hierarchy(TensorDictModuleBase):
                     input_scale=scale,
                     goal_projection=proj.get("end_goal" if i == k - 1 else "subgoal"),
                     action_projection=proj.get("subgoal") if i > 0 else None,
+                    action_range=None if ranges[i] is None else
+                    (*spec.linear_projection("subgoal"), np.full(spec.subgoal.dim, float(ranges[i]))),
                 )
             )
         self.levels = nn.ModuleList(levels)

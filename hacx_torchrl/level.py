@@ -45,6 +45,16 @@ def _relative(x: torch.Tensor, obs: torch.Tensor, mat: torch.Tensor | None, off:
     return x if mat is None else x - (obs @ mat + off)
 
 
+def action_box(observation: np.ndarray, low: np.ndarray, high: np.ndarray, action_range) -> tuple[np.ndarray, np.ndarray]:
+    """The bounds of a level's action at ``observation``: ``[low, high]``, or with ``action_range = (P, c, r)``
+    the box ``s P + c +- r`` inside them (the centre clipped into ``[low, high]`` first)."""
+    if action_range is None:
+        return low, high
+    mat, off, r = action_range
+    centre = np.clip(observation @ mat + off, low, high)
+    return np.maximum(low, centre - r), np.minimum(high, centre + r)
+
+
 def _mlp(in_features: int, out_features: int, hidden: Sequence[int]) -> MLP:
     net = MLP(
         in_features=in_features,
@@ -66,7 +76,10 @@ class GoalActor(nn.Module):
     ``input_scale`` (one value per input, optional) divides the input: HAC feeds raw
     states (None, the default). ``goal_projection`` (``(P, c)``, the linear map from a
     state to the goal's space, optional) feeds the goal as ``g - (s P + c)``, an offset
-    from where the state already is, instead of HAC's absolute goal.
+    from where the state already is, instead of HAC's absolute goal. ``action_range``
+    (``(P, c, r)``, optional) proposes around the state instead of anywhere in the bounds:
+    ``a = clamp(s P + c + tanh(...) * r, low, high)`` (a subgoal within ``r`` of the state's
+    projection; this project's option, HAC proposes anywhere).
 
     Examples:
         >>> import torch
@@ -85,6 +98,7 @@ class GoalActor(nn.Module):
         *,
         input_scale: Sequence[float] | np.ndarray | None = None,
         goal_projection: tuple[np.ndarray, np.ndarray] | None = None,
+        action_range: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None,
     ) -> None:
         super().__init__()
         low = torch.as_tensor(np.asarray(action_low, dtype=np.float32))
@@ -94,16 +108,34 @@ class GoalActor(nn.Module):
         self.obs_dim, self.goal_dim, self.action_dim = obs_dim, goal_dim, int(low.numel())
         self.register_buffer("half_range", (high - low) / 2)
         self.register_buffer("offset", (high + low) / 2)
+        self.register_buffer("low", low, persistent=False)
+        self.register_buffer("high", high, persistent=False)
         self.net = _mlp(obs_dim + goal_dim, self.action_dim, hidden)
         _input_scale(self, obs_dim + goal_dim, input_scale)
         _projection(self, "goal_proj", obs_dim, goal_dim, goal_projection)
+        _projection(self, "range_proj", obs_dim, self.action_dim, None if action_range is None else action_range[:2])
+        if action_range is not None:
+            r = torch.as_tensor(np.asarray(action_range[2], dtype=np.float32)).reshape(-1)
+            if r.numel() != self.action_dim or not bool((r > 0).all() & torch.isfinite(r).all()):
+                raise ValueError(f"GoalActor: action_range needs {self.action_dim} finite half-widths > 0, got {r.tolist()}")
+            self.half_range = r  # the tanh's scale: the box's half-width around the state
 
     def forward(self, observation: torch.Tensor, goal: torch.Tensor | None = None) -> torch.Tensor:
         x = observation if self.goal_dim == 0 else torch.cat(
             [observation, _relative(goal, observation, self.goal_proj, self.goal_proj_offset)], -1)
         if self.in_scale is not None:
             x = x / self.in_scale
-        return torch.tanh(self.net(x)) * self.half_range + self.offset
+        if self.range_proj is None:
+            return torch.tanh(self.net(x)) * self.half_range + self.offset
+        centre = observation @ self.range_proj + self.range_proj_offset
+        return torch.clamp(centre + torch.tanh(self.net(x)) * self.half_range, self.low, self.high)
+
+    @property
+    def action_range(self) -> tuple[np.ndarray, np.ndarray, np.ndarray] | None:
+        """``(P, c, r)`` as float64 arrays (see the class docstring), or None: the whole ``[low, high]``."""
+        if self.range_proj is None:
+            return None
+        return _numpy(self.range_proj), _numpy(self.range_proj_offset), _numpy(self.half_range)
 
     def numpy_snapshot(self) -> "_NumpyActor":
         """A frozen float64 numpy copy for the collector's per-step hot loop.
@@ -125,6 +157,7 @@ class _NumpyActor:
         self.in_scale = _numpy(actor.in_scale)
         self.goal_proj, self.goal_proj_offset = _numpy(actor.goal_proj), _numpy(actor.goal_proj_offset)
         self.goal_dim = actor.goal_dim
+        self.low, self.high, self.action_range = _numpy(actor.low), _numpy(actor.high), actor.action_range
 
     def __call__(self, observation: np.ndarray, goal: np.ndarray | None) -> np.ndarray:
         if self.goal_dim and self.goal_proj is not None:
@@ -135,7 +168,10 @@ class _NumpyActor:
         *hidden, (w, b) = self.layers
         for hw, hb in hidden:
             x = np.maximum(x @ hw + hb, 0.0)
-        return np.tanh(x @ w + b) * self.half_range + self.offset
+        if self.action_range is None:
+            return np.tanh(x @ w + b) * self.half_range + self.offset
+        mat, off, r = self.action_range
+        return np.clip(observation @ mat + off + np.tanh(x @ w + b) * r, self.low, self.high)
 
 
 class BoundedCritic(nn.Module):
@@ -236,6 +272,9 @@ class Level(nn.Module):
             goal's and (above level 0) the subgoal action's space: the networks then read
             goals and subgoal actions as offsets from the state (``goal_input="relative"``),
             or None for HAC's absolute inputs.
+        action_range: ``(P, c, r)``: the actors (pi_g and pi_e) propose actions within ``r``
+            of the state's projection ``s P + c`` (see :class:`GoalActor`), or None for
+            HAC's whole ``[action_low, action_high]``. Noise and random actions follow the box.
 
     Examples:
         >>> import torch
@@ -264,6 +303,7 @@ class Level(nn.Module):
         input_scale: tuple[Sequence[float], Sequence[float], Sequence[float]] | None = None,
         goal_projection: tuple[np.ndarray, np.ndarray] | None = None,
         action_projection: tuple[np.ndarray, np.ndarray] | None = None,
+        action_range: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None,
     ) -> None:
         super().__init__()
         if horizon < 1:
@@ -287,7 +327,7 @@ class Level(nn.Module):
 
         self.actor = TensorDictModule(
             GoalActor(obs_dim, goal_dim, action_low, action_high, hidden, input_scale=scale(S, G),
-                      goal_projection=goal_projection),
+                      goal_projection=goal_projection, action_range=action_range),
             in_keys=["observation", "goal"],
             out_keys=["action"],
         )
@@ -301,7 +341,7 @@ class Level(nn.Module):
         self.explore_critic: TensorDictModule | None = None
         if explore:
             self.explore_actor = TensorDictModule(
-                GoalActor(obs_dim, 0, action_low, action_high, hidden, input_scale=scale(S)),
+                GoalActor(obs_dim, 0, action_low, action_high, hidden, input_scale=scale(S), action_range=action_range),
                 in_keys=["observation"],
                 out_keys=["action"],
             )
@@ -315,6 +355,11 @@ class Level(nn.Module):
     @property
     def has_explorer(self) -> bool:
         return self.explore_actor is not None
+
+    @property
+    def action_range(self) -> tuple[np.ndarray, np.ndarray, np.ndarray] | None:
+        """The actors' ``(P, c, r)`` (float64), or None: actions anywhere in the bounds."""
+        return self.actor.module.action_range
 
     def extra_repr(self) -> str:
         return (

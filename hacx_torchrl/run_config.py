@@ -115,6 +115,10 @@ class RunConfig:
     goal_input: str = _field(D.GOAL_INPUT, "how goals (and subgoal actions in the critics) enter the networks: "
                              "absolute (HAC's) or relative (offsets from the state's projection into the goal's "
                              "space)", choices=D.GOAL_INPUTS)
+    subgoal_range: tuple[float, ...] | None = _field(
+        None, "half-width (goal-space units, metres) of the box around the state in which each level above 0 "
+              "proposes subgoals (noise and random subgoals too): one value per level 1 to k-1, bottom first "
+              "(default: anywhere in the subgoal space, HAC's)", nargs="+")
     checkpoint_every: int = _field(D.CHECKPOINT_EVERY, "training episodes between checkpoints (0: only at the end)",
                                    low=0)
 
@@ -140,6 +144,13 @@ class RunConfig:
             len(self.noise) not in (1, levels) or not all(math.isfinite(x) and x >= 0 for x in self.noise)
         ):
             raise ConfigError("noise", f"needs 1 or {levels} (one per level) values >= 0 (finite), got {list(self.noise)}")
+        if self.subgoal_range is not None and levels == 1:
+            raise ConfigError("subgoal_range", "applies to hierarchies only (levels > 1), got 1 level")
+        if self.subgoal_range is not None and (
+            len(self.subgoal_range) != levels - 1 or not all(math.isfinite(x) and x > 0 for x in self.subgoal_range)
+        ):
+            raise ConfigError("subgoal_range", f"needs {levels - 1} values (levels 1 to {levels - 1}) > 0 (finite), "
+                                               f"got {list(self.subgoal_range)}")
 
     @staticmethod
     def _check_field(f: dataclasses.Field, v: Any) -> None:
@@ -220,8 +231,9 @@ class RunConfig:
             raise ConfigError("config", f"has fields this version does not know: {unknown}", label="config")
         data = dict(data)
         data.setdefault("explore_reward", "current")  # whatever the default becomes
-        if isinstance(data.get("noise"), list):
-            data["noise"] = tuple(data["noise"])
+        for name in ("noise", "subgoal_range"):
+            if isinstance(data.get(name), list):
+                data[name] = tuple(data[name])
         return cls(**data)
 
     @classmethod

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 import pytest
 import torch
@@ -73,6 +75,31 @@ def test_missed_tested_subgoal_gets_penalty_and_hindsight_action():
     assert lvl0[0] == (0.0, 3.0, 0.6, 0.6, -1.0, False, HA)
     assert lvl0[2] == (0.0, 1.2, 0.6, 0.6, -1.0, False, HG)  # |0.6 - 1.2| > 0.5
     assert lvl0[3] == (0.6, 1.2, 0.6, 1.2, 0.0, True, HG)
+
+
+def _boxed(noise: float, random_prob: float, subgoal_range):
+    # The top level (r = 0.25 around the state, or anywhere) proposes its own state plus noise, or a
+    # uniform subgoal; every subgoal is tested, so each missed one's ST row keeps it.
+    cfg = HierarchyConfig(levels=2, horizon=[1, 20], noise=noise, random_action_prob=random_prob,
+                          subgoal_test_prob=1.0, num_replay_goals=0, subgoal_range=subgoal_range)
+    agent, spec = Hierarchy(cfg, line_spec(max_actions=20, threshold=0.01)), line_spec(max_actions=20, threshold=0.01)
+    col = HierarchicalCollector(GoalEnv(LineEnv(goal=9.0), spec=spec), agent, frames_per_batch=1, total_frames=-1)
+    actors = [scripted(lambda s, g: 0.3), scripted(lambda s, g: s)]  # level 0 moves on: the box moves with it
+    agent.numpy_actors = lambda: (actors, None)
+    col.set_seed(0)
+    st = [r for _ in range(10) for r in rows(col.rollout()[level_key(1)]) if r[-1] == ST]
+    assert len({r[0] for r in st}) > 10  # proposed from many states
+    return np.array([r[2] - r[0] for r in st])  # subgoal - state
+
+
+def test_subgoal_range_draws_noise_and_random_subgoals_in_the_box_around_the_state():
+    offsets = _boxed(noise=0.4, random_prob=0.0, subgoal_range=[0.25])  # std 0.4 * 0.25 = 0.1, clipped at 0.25
+    assert len(offsets) > 100 and np.abs(offsets).max() <= 0.25 + 1e-9
+    assert 0.07 < offsets.std() < 0.12
+    uniform = _boxed(noise=0.0, random_prob=1.0, subgoal_range=[0.25])
+    assert np.abs(uniform).max() <= 0.25 + 1e-9 and uniform.std() == pytest.approx(0.25 / math.sqrt(3), rel=0.25)
+    anywhere = _boxed(noise=0.0, random_prob=1.0, subgoal_range=None)  # HAC's: uniform in [-10, 10]
+    assert np.abs(anywhere).max() > 5.0
 
 
 def test_no_penalty_without_subgoal_test():

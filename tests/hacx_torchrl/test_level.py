@@ -2,12 +2,16 @@
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 import pytest
 import torch
+from tensordict import TensorDict
 
 import hacx_envs
 from hacx_torchrl import GoalActor, Hierarchy, HierarchyConfig, preset
+from toy import line_spec
 
 
 def test_actor_respects_bounds_and_offset():
@@ -123,6 +127,36 @@ def test_hierarchy_goal_input_relative_projects_every_goal_and_subgoal_action():
     assert Hierarchy(preset("hacx", levels=2), spec).levels[0].actor.module.goal_proj is None  # default: HAC's
 
 
+def test_action_range_proposes_around_the_state_in_torch_and_in_the_numpy_snapshot():
+    # P takes (x, y) of a 3-d state, r = (1, 2); the output layer gives tanh = 0.5, so
+    # a = clamp((x, y) + (0.5, 1.0), -10, 10): at (9.8, -9.5) that is (10, -8.5).
+    proj = (np.array([[1.0, 0.0], [0.0, 1.0], [0.0, 0.0]]), np.zeros(2), np.array([1.0, 2.0]))
+    actor = GoalActor(obs_dim=3, goal_dim=2, action_low=[-10, -10], action_high=[10, 10], action_range=proj)
+    last = [m for m in actor.net.modules() if isinstance(m, torch.nn.Linear)][-1]
+    with torch.no_grad():
+        last.weight.zero_()
+        last.bias.fill_(math.atanh(0.5))
+    s = np.array([[9.8, -9.5, 3.0], [0.0, 1.0, -7.0]])
+    want = np.array([[10.0, -8.5], [0.5, 2.0]])
+    got = actor(torch.tensor(s, dtype=torch.float32), torch.zeros(2, 2)).detach().numpy()
+    np.testing.assert_allclose(got, want, atol=1e-5)
+    np.testing.assert_allclose(actor.numpy_snapshot()(s, np.zeros((2, 2))), want, atol=1e-6)
+    assert actor.action_range[2].tolist() == [1.0, 2.0]
+    with pytest.raises(ValueError, match="half-widths > 0"):
+        GoalActor(obs_dim=3, goal_dim=2, action_low=[-10, -10], action_high=[10, 10], action_range=(*proj[:2], [1.0, 0.0]))
+
+
+def test_hierarchy_subgoal_range_boxes_the_levels_above_0():
+    spec = line_spec()
+    agent = Hierarchy(HierarchyConfig(levels=3, subgoal_range=[0.5, None], exploration=["none", "none", "rnd"]), spec)
+    assert agent.levels[0].action_range is None and agent.levels[2].action_range is None  # None: anywhere
+    P, c, r = agent.levels[1].action_range
+    assert (P.tolist(), c.tolist(), r.tolist()) == ([[1.0]], [0.0], [0.5])
+    s = torch.tensor([[4.0], [-9.9]])
+    a = agent.levels[1].actor(TensorDict({"observation": s, "goal": torch.zeros(2, 1)}, [2]))["action"]
+    assert ((a - s).abs() <= 0.5 + 1e-6).all() and (a >= -10).all()
+
+
 def test_goal_free_actor_ignores_goal():
     actor = GoalActor(obs_dim=4, goal_dim=0, action_low=[-1, -1], action_high=[1, 1])
     s = torch.randn(2, 4)
@@ -174,6 +208,9 @@ def test_hierarchy_forward_is_greedy_top_down():
         (dict(explore_critic="tanh"), "explore_critic"),
         (dict(input_scale="minmax"), "input_scale"),
         (dict(goal_input="egocentric"), "goal_input"),
+        (dict(subgoal_range=[1.0]), "subgoal_range"),  # 3 levels: 2 values (levels 1 and 2)
+        (dict(subgoal_range=[1.0, 0.0]), "subgoal_range"),
+        (dict(subgoal_range=4.0), "subgoal_range"),
     ],
 )
 def test_config_errors_name_the_field(kwargs, field):

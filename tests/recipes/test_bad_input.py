@@ -43,6 +43,10 @@ TRAINING_CASES = [
     *[([f"--noise={v}"], "--noise needs 1 or 2 (one per level) values >= 0") for v in ("nan", "inf", "-inf", "-0.1")],
     (["--noise", "0.1", "nan"], "--noise needs 1 or 2"),
     (["--noise", "0.1", "0.1", "0.1"], "--noise needs 1 or 2"),
+    *[(["--levels", "3", "--subgoal-range", "1", v], "--subgoal-range needs 2 values (levels 1 to 2) > 0 (finite)")
+      for v in ("nan", "inf", "0", "-1")],
+    (["--levels", "3", "--subgoal-range", "1"], "--subgoal-range needs 2 values (levels 1 to 2)"),
+    (["--method", "rnd", "--levels", "1", "--subgoal-range", "1"], "--subgoal-range applies to hierarchies only"),
     (["--levels", "0"], "--levels must be >= 1, got 0"),
     (["--horizon", "0"], "--horizon (H) must be >= 1"),
     (["--episodes", "-1"], "--episodes must be >= 0"),
