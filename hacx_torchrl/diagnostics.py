@@ -423,7 +423,11 @@ def attempt_novelty(collector, is_new: Callable[[torch.Tensor], torch.Tensor], *
         driver = "pi_e" if bool(batch["episodes", "explore"][0]) else "pi_g"
         start = 0
         for end_goal in ends:  # attempts in order; each ends at the first matching state after the last end
-            end = start + 1 + int((trace[start + 1:] == end_goal).all(-1).nonzero()[0])
+            match = (trace[start + 1:] == end_goal).all(-1).nonzero()
+            if not len(match):  # both come from one float64 state cast to float32; a collector that breaks that lands here
+                raise RuntimeError("attempt_novelty: an attempt's end state is not in the episode's trace "
+                                   "(the collector's top-level rows and its visited trace disagree)")
+            end = start + 1 + int(match[0])
             seg = new[start + 1:end + 1]
             rows[driver].append((float(new[end]), float(seg.any()), float(seg.float().mean()),
                                  float(torch.linalg.vector_norm(trace[end] - trace[start])), float(end - start)))
