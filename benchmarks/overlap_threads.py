@@ -21,6 +21,8 @@ import torch
 torch.set_num_threads(1)
 logging.getLogger("torchrl").setLevel(logging.WARNING)
 from hacx_torchrl import experiment
+from train_throughput import fill_buffers  # this folder is sys.path[0] when run as a script
+
 task, method, levels = sys.argv[1], sys.argv[2], sys.argv[3]
 walker = sys.argv[4] if len(sys.argv) > 4 else "ant"
 run_dir = tempfile.mkdtemp(prefix="ovl_")
@@ -32,13 +34,7 @@ parser = experiment.build_parser(task)
 args = parser.parse_args(argv)
 (config,) = experiment.configs_from_args(parser, args, task)
 tr = experiment.build_run(config, os.path.join(run_dir, "run"), progress=False)
-bufs = list(tr.buffers) + ([tr.explore_buffer] if tr.explorer is not None else [])
-while tr.episode < 2 or min(len(rb) for rb in bufs) == 0:
-    tr.store(tr.collector.rollout()); tr.episode += 1; tr._end_rnd_episodes()
-for rb in bufs:
-    rows = rb.storage[: len(rb)].clone()
-    while len(rb) < 1024:
-        rb.extend(rows)
+fill_buffers(tr, 1024)
 tr.episode = 100
 agent = tr.agent
 orig = agent.numpy_actors

@@ -53,6 +53,22 @@ BATCH = 1024
 
 
 # ----- worker (runs inside one code tree) -----
+def fill_buffers(trainer, rows: int) -> list:
+    """Store collected episodes (at least two, and one of pi_e's), then repeat the stored rows
+    until every buffer holds ``rows`` (a 4-level top level gets ~2 per episode); the buffers."""
+    buffers = list(trainer.buffers) + ([trainer.explore_buffer] if trainer.explorer is not None else [])
+    while trainer.episode < 2 or min(len(rb) for rb in buffers) == 0:  # pi_e's buffer needs an explore episode
+        trainer.store(trainer.collector.rollout())
+        trainer.episode += 1
+        if hasattr(trainer, "_end_rnd_episodes"):  # the new code counts RND episodes in learn()
+            trainer._end_rnd_episodes()
+    for rb in buffers:
+        stored = rb.storage[: len(rb)].clone()
+        while len(rb) < rows:
+            rb.extend(stored)
+    return buffers
+
+
 def worker(method: str, seed: int, learn_threads: int | None) -> None:
     out = os.fdopen(os.dup(1), "w", buffering=1)  # protocol lines only; everything else to stderr
     os.dup2(2, 1)
@@ -79,16 +95,7 @@ def worker(method: str, seed: int, learn_threads: int | None) -> None:
         trainer = experiment.build_run("four_rooms", args, seed, os.path.join(run_dir, "run"))
     trainer.evaluate = lambda: {"success": 0.0, "closest_distance": 0.0}  # evaluation excluded
     trainer.save_checkpoint = lambda: None
-    buffers = list(trainer.buffers) + ([trainer.explore_buffer] if trainer.explorer is not None else [])
-    while trainer.episode < 2 or min(len(rb) for rb in buffers) == 0:  # pi_e's buffer needs an explore episode
-        trainer.store(trainer.collector.rollout())
-        trainer.episode += 1
-        if hasattr(trainer, "_end_rnd_episodes"):  # the new code counts RND episodes in learn()
-            trainer._end_rnd_episodes()
-    for rb in buffers:  # past the batch size: the rows stored so far, again (a 4-level top level has ~2 per episode)
-        rows = rb.storage[: len(rb)].clone()
-        while len(rb) < BATCH:
-            rb.extend(rows)
+    buffers = fill_buffers(trainer, BATCH)
     warm = 2
     trainer.config.episodes = trainer.episode + warm
     trainer.train()
