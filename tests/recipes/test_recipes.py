@@ -138,6 +138,7 @@ def test_noise_random_and_pretrain_flags_reach_the_run(tmp_path):
     assert rebuilt.config.pretrain_episodes == 25 and rebuilt.env.hierarchy_spec.subgoal.dim == 2
     assert rebuilt.agent.levels[-1].explore_critic.module.output == "sigmoid"  # the old runs' critic
     assert rebuilt.config.explore_reward == "current"  # and their reward, recomputed at every sample
+    assert rebuilt.agent.levels[-1].action_range is None  # and subgoals anywhere (HAC's)
 
 
 def test_out_folder_holding_another_run_is_refused(tmp_path):
