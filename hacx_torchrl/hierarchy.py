@@ -225,6 +225,7 @@ class Hierarchy(TensorDictModuleBase):
         relative = config.goal_input == "relative"
         proj = {name: spec.linear_projection(name) for name in ("end_goal", "subgoal")} if relative else {}
         ranges = [None, *config.subgoal_range] if config.subgoal_range is not None else [None] * k
+        box_proj = spec.linear_projection("subgoal") if any(r is not None for r in ranges) else None
         for i in range(k):
             goal_space = spec.end_goal if i == k - 1 else spec.subgoal
             low, high = (spec.action_low, spec.action_high) if i == 0 else (spec.subgoal.low, spec.subgoal.high)
@@ -256,7 +257,7 @@ class Hierarchy(TensorDictModuleBase):
                     goal_projection=proj.get("end_goal" if i == k - 1 else "subgoal"),
                     action_projection=proj.get("subgoal") if i > 0 else None,
                     action_range=None if ranges[i] is None else
-                    (*spec.linear_projection("subgoal"), np.full(spec.subgoal.dim, float(ranges[i]))),
+                    (*box_proj, np.full(spec.subgoal.dim, float(ranges[i]))),
                 )
             )
         self.levels = nn.ModuleList(levels)

@@ -82,7 +82,8 @@ def _boxed(noise: float, random_prob: float, subgoal_range):
     # uniform subgoal; every subgoal is tested, so each missed one's ST row keeps it.
     cfg = HierarchyConfig(levels=2, horizon=[1, 20], noise=noise, random_action_prob=random_prob,
                           subgoal_test_prob=1.0, num_replay_goals=0, subgoal_range=subgoal_range)
-    agent, spec = Hierarchy(cfg, line_spec(max_actions=20, threshold=0.01)), line_spec(max_actions=20, threshold=0.01)
+    spec = line_spec(max_actions=20, threshold=0.01)
+    agent = Hierarchy(cfg, spec)
     col = HierarchicalCollector(GoalEnv(LineEnv(goal=9.0), spec=spec), agent, frames_per_batch=1, total_frames=-1)
     actors = [scripted(lambda s, g: 0.3), scripted(lambda s, g: s)]  # level 0 moves on: the box moves with it
     agent.numpy_actors = lambda: (actors, None)
