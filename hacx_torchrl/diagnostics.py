@@ -21,12 +21,13 @@ from hacx_envs.goal_spec import GoalSpace
 from hacx_torchrl.collector import level_key
 from hacx_torchrl.goal_env import GoalEnv
 from hacx_torchrl.hierarchy import Hierarchy
+from hacx_torchrl.level import action_box
 from hacx_torchrl.transition import TransitionType
 
 __all__ = ["level_goal_space", "hindsight_goal_stats", "actor_saturation", "q_action_spread", "greedy_reach",
            "walking_speed", "path_reach", "visited_frontier", "subgoal_distance",
            "subgoal_walls", "critic_saturation", "novelty_coverage", "heading_by_position", "direction_reach",
-           "attempt_novelty"]
+           "attempt_novelty", "corridor_subgoals"]
 
 
 def _check_index(agent: Hierarchy, index: int) -> None:
@@ -494,3 +495,74 @@ def novelty_coverage(goal_map: np.ndarray, visited: np.ndarray, resolution: floa
     return {"new_share": float(goal_map.mean()), "known_unvisited": int(known.sum()),
             "known_dist_median": pct(0.5), "known_dist_p90": pct(0.9), "known_dist_max": pct(1.0),
             "new_share_far": float(goal_map[beyond].mean()) if beyond.any() else float("nan")}
+
+
+@torch.no_grad()
+def corridor_subgoals(agent: Hierarchy, index: int, layout: layouts.Layout, distances: Sequence[float], *,
+                      step: float = 10.0, cell: float = 0.5) -> list[dict[str, float]]:
+    """Does level ``index`` (>= 1) route its subgoals along a maze's corridor, and does its critic?
+
+    For a point-mass hierarchy (state ``(x, y, ...)``): states at rest on the corridor every
+    ``step`` m of path from the start region's centre (:func:`~hacx_envs.layouts.corridor_cells`),
+    each with a goal ``D`` m further along the corridor (in the level's goal space: the rest
+    state there, projected). A subgoal's *progress* is the path distance of the free cell nearest
+    to its (x, y) minus the state's: ``D`` means straight at the goal's corridor point, 0 or less
+    no headway (a subgoal behind a wall counts with the corridor cell nearest to it).
+
+    Returns per distance ``D``: ``states`` (how many), ``progress`` (median over the states of the
+    greedy subgoal's progress), ``forward`` (share with progress > 0), ``inside`` (share of
+    greedy subgoals inside a wall), ``best_progress`` (median progress of the critic's best
+    subgoal among the corridor cells inside the level's action box), ``q_best`` and ``q_greedy``
+    (mean Q of those and of the greedy subgoals). A critic whose best subgoal is the goal itself
+    at every ``D``, with ``q_best`` near 0, rates any distance one attempt of the level below.
+    """
+    _check_index(agent, index)
+    if index == 0:
+        raise ValueError("corridor_subgoals: level 0's actions are primitive actions, not subgoals; need a level >= 1")
+    if not step > 0:
+        raise ValueError(f"corridor_subgoals: step must be > 0, got {step}")
+    level = agent.levels[index]
+    _, project_goal = level_goal_space(agent, index)
+    project_sub = agent.task_spec.project_subgoal
+    centres, along = layouts.corridor_cells(layout, cell=cell)
+
+    def rest(xy: np.ndarray) -> np.ndarray:
+        state = np.zeros((len(xy), level.obs_dim))
+        state[:, :2] = xy
+        return state
+
+    def progress(xy: np.ndarray, from_along: np.ndarray) -> np.ndarray:
+        nearest = np.linalg.norm(centres[None] - xy[:, None], axis=-1).argmin(1)
+        return along[nearest] - from_along
+
+    candidates = project_sub(rest(centres))  # every corridor cell as a subgoal, at rest
+    low, high = level.action_low.numpy().astype(np.float64), level.action_high.numpy().astype(np.float64)
+    actor, critic = level.actor.module, level.critic.module
+    f32 = lambda x: torch.as_tensor(x, dtype=torch.float32)  # noqa: E731
+    out = []
+    for D in distances:
+        at = [int(np.abs(along - d).argmin()) for d in np.arange(0.0, along.max() - D + 1e-9, step)]
+        to = [int(np.abs(along - (along[k] + D)).argmin()) for k in at]
+        row = {"distance": float(D), "states": len(at)}
+        if not at:
+            out.append(row | dict.fromkeys(("progress", "forward", "inside", "best_progress", "q_best", "q_greedy"),
+                                           float("nan")))
+            continue
+        state, s_along = rest(centres[at]), along[at]
+        goal = project_goal(rest(centres[to]))
+        greedy = actor(f32(state), f32(goal)).numpy().astype(np.float64)
+        q_greedy = critic(f32(state), f32(goal), f32(greedy)).numpy()[:, 0]
+        best, q_best = [], []
+        for s, g in zip(state, goal):
+            lo, hi = action_box(s, low, high, level.action_range)
+            ok = np.all((candidates >= lo - 1e-9) & (candidates <= hi + 1e-9), axis=1)
+            q = critic(f32(s).expand(int(ok.sum()), -1), f32(g).expand(int(ok.sum()), -1), f32(candidates[ok])).numpy()[:, 0]
+            best.append(centres[ok][q.argmax()])
+            q_best.append(q.max())
+        p_greedy = progress(greedy[:, :2], s_along)
+        row.update(progress=float(np.median(p_greedy)), forward=float(np.mean(p_greedy > 0)),
+                   inside=float(np.mean(~layout.is_free(greedy[:, :2]))),
+                   best_progress=float(np.median(progress(np.array(best), s_along))),
+                   q_best=float(np.mean(q_best)), q_greedy=float(q_greedy.mean()))
+        out.append(row)
+    return out

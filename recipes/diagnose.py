@@ -8,13 +8,16 @@ of the greedy subgoals lie inside a wall or behind one. Then the greedy
 bottom level's progress towards subgoals placed around the start, and (``--path-distances``)
 how far along the maze the greedy hierarchy reaches goals the run visited. For a maze it
 first prints the visited frontier (how far along the corridor the run's visits go).
-``--rnd-maps`` prints, per RND phase, how the "new" region sits against the states visited
+``--corridor-distances`` prints, per level above 0, whether its greedy subgoals and its critic's
+best ones follow a maze's corridor towards goals D m further along it (``diagnostics.corridor_subgoals``)
+and stops. ``--rnd-maps`` prints, per RND phase, how the "new" region sits against the states visited
 before the phase (``diagnostics.novelty_coverage``) and stops.
 
 Example:
     python recipes/diagnose.py runs/results/ant_four_rooms/hac/seed_0 --distances 1 2 3
     python recipes/diagnose.py runs/results/slow_point_spiral_maze/hacx/seed_0 --path-distances 10 25 50 100
     python recipes/diagnose.py runs/results/slow_point_open_field/hacx/seed_0 --rnd-maps
+    python recipes/diagnose.py runs/results/slow_point_spiral_maze/hacx/seed_0 --corridor-distances 20 80 250
 """
 
 import argparse
@@ -26,7 +29,8 @@ import numpy as np
 
 import torch
 
-from hacx_torchrl.diagnostics import (actor_saturation, attempt_novelty, critic_saturation, direction_reach, greedy_reach,
+from hacx_torchrl.diagnostics import (actor_saturation, attempt_novelty, corridor_subgoals, critic_saturation,
+                                      direction_reach, greedy_reach,
                                       heading_by_position,
                                       hindsight_goal_stats, path_reach,
                                       novelty_coverage, q_action_spread, subgoal_distance,
@@ -48,6 +52,9 @@ if __name__ == "__main__":
                    help="point walker: how well greedy level 0 heads for a 1.5 m subgoal at rest states R m from the centre")
     p.add_argument("--direction-radii", type=float, nargs="+", default=[], metavar="R",
                    help="the greedy hierarchy towards end goals R m from the start in 8 directions (2 episodes each)")
+    p.add_argument("--corridor-distances", type=float, nargs="+", default=[], metavar="D",
+                   help="point walker in a maze: each level's subgoals towards goals D m further along the corridor, "
+                        "from states every 10 m of it; then stop")
     p.add_argument("--rnd-maps", action="store_true",
                    help="per RND phase: the new region against the states visited before it (from maps/), then stop")
     p.add_argument("--attempts", type=int, default=0, metavar="N",
@@ -59,6 +66,8 @@ if __name__ == "__main__":
         p.error(f"--samples, --trials and --goals must be >= 1, got {args.samples}, {args.trials} and {args.goals}")
     if not all(0 <= d < float("inf") for d in args.path_distances):
         p.error(f"--path-distances must be finite numbers >= 0, got {args.path_distances}")
+    if not all(0 < d < float("inf") for d in args.corridor_distances):
+        p.error(f"--corridor-distances must be finite numbers > 0, got {args.corridor_distances}")
     if not all(0 < d < float("inf") for d in args.distances):
         p.error(f"--distances must be finite numbers > 0, got {args.distances}")
     if not all(0 < r < float("inf") for r in args.direction_radii):
@@ -75,7 +84,8 @@ if __name__ == "__main__":
     trainer = open_run(p, args.run)  # reads only: the run may still be training
     agent = trainer.agent
     layout = getattr(getattr(trainer.env.base_env, "task", None), "layout", None)
-    for flag, given in (("--path-distances", args.path_distances), ("--frontier-only", args.frontier_only)):
+    for flag, given in (("--path-distances", args.path_distances), ("--frontier-only", args.frontier_only),
+                        ("--corridor-distances", args.corridor_distances)):
         if given and layout is None:
             p.error(f"{flag}: the run's task has no layout (a hacx_envs navigation task)")
     print(f"{args.run}: episode {trainer.episode}")
@@ -86,6 +96,16 @@ if __name__ == "__main__":
         for h in heading_by_position(agent, args.heading_radii):
             print(f"  R = {h['radius']:g} m: cos(action, subgoal direction) median {h['cos_median']:+.2f}, "
                   f"share > 0.7: {h['aligned']:.2f}")
+    if args.corridor_distances:
+        if agent.levels[0].action_dim != 2:
+            p.error("--corridor-distances: needs the point walker (states at rest are (x, y, 0, 0))")
+        # progress: path distance gained by the subgoal (its nearest corridor cell), median over the states
+        print("level  D (m)  states  greedy progress  forward  in a wall  Q greedy  critic's best progress  Q best")
+        for i in range(1, agent.num_levels):
+            for r in corridor_subgoals(agent, i, layout, args.corridor_distances):
+                print(f"{i:5d}  {r['distance']:5g}  {r['states']:6d}  {r['progress']:+15.1f}  {r['forward']:7.2f}  "
+                      f"{r['inside']:9.2f}  {r['q_greedy']:8.2f}  {r['best_progress']:+22.1f}  {r['q_best']:6.2f}")
+        raise SystemExit(0)
     if args.attempts:
         if trainer.rnd is None:
             p.error("--attempts: the run has no RND curriculum (methods hacx and rnd have one)")

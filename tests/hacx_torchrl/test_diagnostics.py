@@ -12,7 +12,7 @@ from hacx_envs import layouts
 from hacx_torchrl import GoalEnv, Hierarchy, HierarchyConfig, TransitionType, level_key, preset
 from hacx_torchrl import HierarchicalCollector
 from hacx_torchrl.diagnostics import (actor_saturation, attempt_novelty, critic_saturation, direction_reach, greedy_reach,
-                                      heading_by_position,
+                                      corridor_subgoals, heading_by_position,
                                       hindsight_goal_stats, novelty_coverage,
                                       path_reach,
                                       q_action_spread, subgoal_distance, subgoal_walls, visited_frontier,
@@ -308,3 +308,35 @@ def test_attempt_novelty_cuts_the_trace_at_each_top_level_attempt():
     assert out["pi_e"]["end_new"] == 0.5 and out["pi_e"]["through_new"] == 0.5
     with pytest.raises(ValueError, match="episodes"):
         attempt_novelty(col, lambda x: x[..., 0] > 0, episodes=0)
+
+
+def test_corridor_subgoals_measures_progress_along_the_spiral(monkeypatch):
+    env = GoalEnv(hacx_envs.load("point", "spiral_maze", task_kwargs={"random": 0}))
+    layout = layouts.spiral_maze()
+    agent = Hierarchy(preset("hac", levels=2, horizon=5), env.hierarchy_spec)
+    top = agent.levels[1]
+    # the goal itself (its corridor point D m further on): progress D, never in a wall
+    monkeypatch.setattr(top.actor.module, "forward", lambda s, g: g.clone())
+    # Q = -|a - g|: the best candidate is the goal's own cell, Q 0
+    monkeypatch.setattr(top.critic.module, "forward", lambda s, g, a: -(a - g).norm(dim=-1, keepdim=True))
+    rows = corridor_subgoals(agent, 1, layout, [3.0, 30.0], step=15.0)
+    _, along = layouts.corridor_cells(layout)
+    for row, D in zip(rows, (3.0, 30.0)):
+        assert row["states"] == len(np.arange(0.0, along.max() - D + 1e-9, 15.0))
+        assert (row["progress"], row["forward"], row["inside"]) == (D, 1.0, 0.0)
+        assert row["best_progress"] == D and row["q_best"] == pytest.approx(0.0, abs=1e-6)
+        assert row["q_greedy"] == pytest.approx(0.0, abs=1e-6)
+    # the state itself: no headway; a point inside the outer wall (y = 24: the top row of cells is wall)
+    monkeypatch.setattr(top.actor.module, "forward", lambda s, g: s[:, :2].clone())
+    assert corridor_subgoals(agent, 1, layout, [9.0])[0]["forward"] == 0.0
+    monkeypatch.setattr(top.actor.module, "forward", lambda s, g: torch.tensor([[0.0, 24.0]]).expand(len(s), 2))
+    assert corridor_subgoals(agent, 1, layout, [9.0])[0]["inside"] == 1.0
+    # a 1 m box around the state: the critic's best cell lies within 1 m per coordinate, so it
+    # gains at most 2 m of path (an L-shaped move), whatever D
+    boxed = Hierarchy(preset("hac", levels=2, horizon=5, subgoal_range=(1.0,)), env.hierarchy_spec)
+    monkeypatch.setattr(boxed.levels[1].critic.module, "forward", lambda s, g, a: -(a - g).norm(dim=-1, keepdim=True))
+    [row] = corridor_subgoals(boxed, 1, layout, [30.0], step=15.0)
+    assert 0.0 < row["best_progress"] <= 2.0 and row["q_best"] < -20.0
+    with pytest.raises(ValueError, match="level >= 1"):
+        corridor_subgoals(agent, 0, layout, [3.0])
+    assert np.isnan(corridor_subgoals(agent, 1, layout, [1e4])[0]["progress"])  # no state that far from the end

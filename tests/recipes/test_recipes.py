@@ -63,6 +63,10 @@ def test_each_recipe_runs_a_tiny_budget(tmp_path, task):
         assert lines[-2].startswith("  d = 0 m: success") and lines[-1] == "  d = 1000 m: no visited goal there"
         only = run("diagnose.py", str(tmp_path / "run"), "--frontier-only")
         assert only.returncode == 0 and only.stdout.splitlines()[1:] == [lines[1]], only.stdout
+        corr = run("diagnose.py", str(tmp_path / "run"), "--corridor-distances", "3")
+        assert corr.returncode == 0, corr.stderr[-2000:]
+        rows = corr.stdout.splitlines()[2:]  # run line, header, then one row per level above 0
+        assert [r.split()[:2] for r in rows] == [[str(i), "3"] for i in range(1, len(rows) + 1)] and rows, corr.stdout
         bad = run("diagnose.py", str(tmp_path / "run"), "--path-distances", "-1")
         assert bad.returncode == 2 and "--path-distances must be finite numbers >= 0" in bad.stderr
 
