@@ -221,6 +221,19 @@ class HierarchicalCollector(Collector):
         self.threshold = [spec.end_goal.threshold if i == k - 1 else spec.subgoal.threshold for i in range(k)]
         self.test_prob, self.tau, self.num_goals = cfg.subgoal_test_prob, cfg.tau, cfg.num_replay_goals
         self.proj_end, self.proj_sub = spec.project_end_goal, spec.project_subgoal
+        # penalty_goals="also-subgoal": where a missed subgoal sits in level i's goal space (all of
+        # it below the top; the end goal's coordinates of it on the top level)
+        self.penalty_subgoal = cfg.penalty_goals == "also-subgoal" and k > 1
+        if self.penalty_subgoal:
+            sub, end = spec.subgoal, spec.end_goal
+            if end.names and set(end.names) <= set(sub.names):
+                top = np.array([sub.names.index(n) for n in end.names])
+            elif not end.names and not sub.names and end.dim == sub.dim:
+                top = slice(None)  # unnamed spaces: the same coordinates
+            else:
+                raise ValueError(f"HierarchicalCollector: penalty_goals='also-subgoal' needs the end goal's coordinates "
+                                 f"{end.names or end.dim} among the subgoal's {sub.names or sub.dim}")
+            self._goal_of_subgoal = [slice(None)] * (k - 1) + [top]
         obs_dim = spec.state_dim
         self._stores = [_TransitionStore(obs_dim, lvl.goal_dim, lvl.action_dim) for lvl in levels]
         self._seqs = [_Sequence(obs_dim, lvl.goal_dim, lvl.action_dim, lvl.horizon) for lvl in levels]
@@ -425,6 +438,7 @@ class HierarchicalCollector(Collector):
             action, next_test = self._act(i, state, goal, subgoal_test)
             if i > 0:
                 self._subgoals[i - 1] = action
+                start = self._steps
                 next_state = self._run_level(i - 1, state, next_test)
             else:
                 next_state = self._step(action)
@@ -441,6 +455,8 @@ class HierarchicalCollector(Collector):
                     seq.add(state, hindsight, next_state, achieved)
                 if i > 0 and next_test and self._maxed[i - 1]:
                     store.add(state, goal, action, next_state, achieved, -float(H), True, _ST, self._episode)
+                    if self.penalty_subgoal:
+                        self._penalty_as_goal(i, state, action, next_state, achieved, start)
             state = next_state
             out_of_attempts = attempts >= H and not (test and top)
             if self._max_level >= i or self._steps >= self.max_actions or out_of_attempts:
@@ -450,6 +466,16 @@ class HierarchicalCollector(Collector):
         if not test:
             self._hindsight_goals(i)
         return state
+
+    def _penalty_as_goal(self, i: int, state, action, next_state, achieved, start: int) -> None:
+        """The penalty row again, with the missed subgoal as level i's goal (penalty_goals="also-subgoal")."""
+        goal = action[self._goal_of_subgoal[i]]
+        if i == self.k - 1:  # the end goal's threshold is not the subgoal's: did the attempt pass within it?
+            if (np.abs(self._trace[start : self._steps + 1] - goal) <= self.threshold[i]).all(-1).any():
+                return
+        # below the top, level i - 1 ran for this very subgoal with the same threshold and missed it
+        self._stores[i].add(state, goal, action, next_state, achieved, -float(self.horizon[i]), True, _HG,
+                            self._episode)
 
     def _hindsight_goals(self, i: int) -> None:
         seq, n = self._seqs[i], self._seqs[i].n

@@ -47,6 +47,15 @@ INPUT_SCALE = "raw"
 # subgoal near the centre (cos 0.85-0.93) but not 50-200 m out (median cos -0.11 to 0.14).
 GOAL_INPUTS = ("absolute", "relative")
 GOAL_INPUT = "absolute"
+# Which goals a subgoal-test penalty row (-H, no bootstrap) carries. goal: HAC's, the level's
+# own goal. also-subgoal: a second row whose goal is the missed subgoal itself. The penalty
+# does not depend on the goal, and without such rows "propose the goal itself" is only ever
+# seen where it was reached (hindsight rows), so a critic rates it one attempt for any goal:
+# measured on the slow-point spiral, the top level's greedy subgoal is the goal at every
+# distance 2-250 m along the corridor, rated Q -0.1 to -1.0 (docs/results.md, "Why the spiral
+# is not solved").
+PENALTY_GOALS = ("goal", "also-subgoal")
+PENALTY_GOAL = "goal"
 
 # ----- the schedule (TrainerConfig) -----
 EPISODES = 1000  # this project's budget per run (HAC's four rooms ran 1,000+)

@@ -154,7 +154,8 @@ def build_run(config: RunConfig, run_dir: str, *, progress: bool = True, device:
     # limit (as in the flat baseline of the HAC code), not the per-level H of a hierarchy.
     horizon = config.horizon if config.levels > 1 else env.hierarchy_spec.max_actions
     overrides = {"tau": config.tau, "explore_critic": config.explore_critic, "input_scale": config.input_scale,
-                 "goal_input": config.goal_input, "subgoal_range": config.subgoal_range}
+                 "goal_input": config.goal_input, "subgoal_range": config.subgoal_range,
+                 "penalty_goals": config.penalty_goals}
     if config.noise is not None:
         overrides["noise"] = config.noise[0] if len(config.noise) == 1 else list(config.noise)
     if config.random_action_prob is not None:

@@ -59,6 +59,11 @@ class HierarchyConfig:
             half-width (goal-space units, e.g. metres) of the box around the state's projection
             in which that level's actors propose (``None`` in the list: that level proposes
             anywhere). Noise and random subgoals are then drawn in the box. This project's option.
+        penalty_goals: ``"goal"`` (HAC's: a subgoal-test penalty row carries the level's goal) or
+            ``"also-subgoal"``: also one with the missed subgoal as the goal (a hindsight-goal
+            row, reward -H, no bootstrap: proposing the goal itself from there is not reached
+            either); skipped where the attempt passed within the goal threshold of it. On the
+            top level the subgoal's end-goal coordinates are used. This project's option.
         hidden: hidden layer sizes of every actor and critic (HAC: 3x64).
         gamma: discount (HAC: 0.98).
         q_bound: critic bound per level; ``None`` means H (HAC). A one-level agent
@@ -79,6 +84,7 @@ class HierarchyConfig:
     input_scale: str = D.INPUT_SCALE
     goal_input: str = D.GOAL_INPUT
     subgoal_range: Sequence[float | None] | None = None
+    penalty_goals: str = D.PENALTY_GOAL
     hidden: Sequence[int] = D.HIDDEN
     gamma: float = D.GAMMA
     q_bound: float | Sequence[float] | None = None
@@ -118,6 +124,9 @@ class HierarchyConfig:
         if self.goal_input not in D.GOAL_INPUTS:
             raise ValueError(f"HierarchyConfig.goal_input: allowed values are {D.GOAL_INPUTS}, "
                              f"got {self.goal_input!r}")
+        if self.penalty_goals not in D.PENALTY_GOALS:
+            raise ValueError(f"HierarchyConfig.penalty_goals: allowed values are {D.PENALTY_GOALS}, "
+                             f"got {self.penalty_goals!r}")
         if self.subgoal_range is not None:
             sr = self.subgoal_range
             if isinstance(sr, (str, int, float)) or len(list(sr)) != self.levels - 1 or not all(

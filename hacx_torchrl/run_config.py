@@ -119,6 +119,9 @@ class RunConfig:
         None, "half-width (goal-space units, metres) of the box around the state in which each level above 0 "
               "proposes subgoals (noise and random subgoals too): one value per level 1 to k-1, bottom first "
               "(default: anywhere in the subgoal space, HAC's)", nargs="+")
+    penalty_goals: str = _field(D.PENALTY_GOAL, "the goals of a subgoal-test penalty row: goal (HAC's: the level's "
+                                "goal) or also-subgoal (also a row whose goal is the missed subgoal itself)",
+                                choices=D.PENALTY_GOALS)
     checkpoint_every: int = _field(D.CHECKPOINT_EVERY, "training episodes between checkpoints (0: only at the end)",
                                    low=0)
 

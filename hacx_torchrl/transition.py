@@ -13,7 +13,9 @@ class TransitionType(enum.IntEnum):
     - ``HINDSIGHT_ACTION``: the action replaced by the subgoal reached in hindsight
       (level 0: the executed action), with the original goal.
     - ``HINDSIGHT_GOAL``: a hindsight-action transition relabelled with a goal
-      achieved later in the same sequence of at most H attempts.
+      achieved later in the same sequence of at most H attempts; with
+      ``HierarchyConfig(penalty_goals="also-subgoal")`` also a subgoal-test penalty
+      relabelled with the missed subgoal as the goal.
     - ``SUBGOAL_TEST``: the penalty ``-H`` (no bootstrap) for a tested subgoal the
       level below missed after all its H attempts.
     """

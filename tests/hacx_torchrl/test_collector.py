@@ -2,23 +2,26 @@
 
 from __future__ import annotations
 
+import dataclasses
 import math
 
 import numpy as np
 import pytest
 import torch
 
+from hacx_envs.goal_spec import GoalSpace
 from hacx_torchrl import GoalEnv, HierarchicalCollector, Hierarchy, HierarchyConfig, TransitionType, level_key
 from toy import LineEnv, line_spec, scripted
 
 HA, HG, ST = TransitionType.HINDSIGHT_ACTION, TransitionType.HINDSIGHT_GOAL, TransitionType.SUBGOAL_TEST
 
 
-def make(goal=3.0, top=lambda s, g: s + 1.0, bottom=lambda s, g: 0.6, *, H=(2, 2), test_prob=0.0, goals=1, max_actions=10, explore=False, tau=1.0):
+def make(goal=3.0, top=lambda s, g: s + 1.0, bottom=lambda s, g: 0.6, *, H=(2, 2), test_prob=0.0, goals=1, max_actions=10, explore=False, tau=1.0,
+         penalty_goals="goal"):
     spec = line_spec(max_actions=max_actions)
     cfg = HierarchyConfig(
         levels=2, horizon=list(H), noise=0.0, random_action_prob=0.0, subgoal_test_prob=test_prob,
-        num_replay_goals=goals, exploration=["none", "rnd"] if explore else "none", tau=tau,
+        num_replay_goals=goals, exploration=["none", "rnd"] if explore else "none", tau=tau, penalty_goals=penalty_goals,
     )
     agent = Hierarchy(cfg, spec)
     env = GoalEnv(LineEnv(goal=goal), spec=spec)
@@ -294,3 +297,46 @@ def test_state_dict_resumes_the_same_episodes_and_leaves_the_policy_to_its_owner
     got = other.rollout()
     assert torch.equal(got["level_0", "action"], want["level_0", "action"])
     assert got["episodes", "episode"].tolist() == [1]
+
+
+def test_penalty_goals_also_subgoal_adds_the_penalty_with_the_missed_subgoal_as_goal():
+    # test_penalty_is_minus_H_of_the_testing_level with the end goal at 5: both tested subgoals
+    # (3.0 from 0, 4.2 from 1.2) are missed; each penalty row comes again with the subgoal as
+    # its goal, tagged as a relabelled (hindsight-goal) row, so pi_e's buffer does not get it twice
+    col = make(goal=5.0, top=lambda s, g: s + 3.0, H=(2, 2), test_prob=1.0, penalty_goals="also-subgoal")
+    assert rows(col.rollout()[level_key(1)]) == [
+        (0.0, 5.0, 1.2, 1.2, -1.0, False, HA),
+        (0.0, 5.0, 3.0, 1.2, -2.0, True, ST),
+        (0.0, 3.0, 3.0, 1.2, -2.0, True, HG),
+        (1.2, 5.0, 2.4, 2.4, -1.0, False, HA),
+        (1.2, 5.0, 4.2, 2.4, -2.0, True, ST),
+        (1.2, 4.2, 4.2, 2.4, -2.0, True, HG),
+        (0.0, 2.4, 1.2, 1.2, -1.0, False, HG),
+        (1.2, 2.4, 2.4, 2.4, 0.0, True, HG),
+    ]
+    plain = make(goal=5.0, top=lambda s, g: s + 3.0, H=(2, 2), test_prob=1.0)
+    assert [r for r in rows(plain.rollout()[level_key(1)]) if r[-1] != HG] == [  # HAC's rows are the same
+        (0.0, 5.0, 1.2, 1.2, -1.0, False, HA), (0.0, 5.0, 3.0, 1.2, -2.0, True, ST),
+        (1.2, 5.0, 2.4, 2.4, -1.0, False, HA), (1.2, 5.0, 4.2, 2.4, -2.0, True, ST)]
+
+
+def test_penalty_as_goal_is_skipped_where_the_attempt_passed_within_the_end_goal_threshold():
+    # end-goal threshold 2.0 (subgoal 0.5): attempt 1 ends at 1.2, 1.8 from its subgoal 3.0, so
+    # "the goal 3.0" was reached and no -H row is written for it; attempt 2 ends at 1.8, 2.4 from 4.2
+    spec = line_spec(max_actions=10)
+    spec = dataclasses.replace(spec, end_goal=GoalSpace(low=[-10.0], high=[10.0], threshold=[2.0]))
+    cfg = HierarchyConfig(levels=2, horizon=[2, 2], noise=0.0, random_action_prob=0.0, subgoal_test_prob=1.0,
+                          num_replay_goals=0, penalty_goals="also-subgoal")
+    agent = Hierarchy(cfg, spec)
+    col = HierarchicalCollector(GoalEnv(LineEnv(goal=9.0), spec=spec), agent, frames_per_batch=1, total_frames=-1)
+    actors = [scripted(lambda s, g: 0.6 if s[0] < 1 else 0.3), scripted(lambda s, g: s + 3.0)]
+    agent.numpy_actors = lambda: (actors, None)
+    assert rows(col.rollout()[level_key(1)]) == [
+        (0.0, 9.0, 1.2, 1.2, -1.0, False, HA),
+        (0.0, 9.0, 3.0, 1.2, -2.0, True, ST),
+        (1.2, 9.0, 1.8, 1.8, -1.0, False, HA),
+        (1.2, 9.0, 4.2, 1.8, -2.0, True, ST),
+        (1.2, 4.2, 4.2, 1.8, -2.0, True, HG),
+    ]
+    with pytest.raises(ValueError, match="penalty_goals"):
+        HierarchyConfig(levels=2, penalty_goals="bogus")
