@@ -153,6 +153,8 @@ def build_run(config: RunConfig, run_dir: str, *, progress: bool = True, device:
     # A one-level agent's only level runs the whole episode: its H is the episode's action
     # limit (as in the flat baseline of the HAC code), not the per-level H of a hierarchy.
     horizon = config.horizon if config.levels > 1 else env.hierarchy_spec.max_actions
+    if config.top_horizon is not None:
+        horizon = [config.horizon] * (config.levels - 1) + [config.top_horizon]
     overrides = {"tau": config.tau, "explore_critic": config.explore_critic, "input_scale": config.input_scale,
                  "goal_input": config.goal_input, "subgoal_range": config.subgoal_range,
                  "penalty_goals": config.penalty_goals}

@@ -61,6 +61,8 @@ class RunConfig:
     levels: int | None = _field(None, f"number of levels (default: {D.PAPER_LEVELS}, the paper's; rnd: 1)", low=1)
     horizon: int = _field(D.HORIZON, "H, attempts per level (HAC's; a 1-level agent uses the episode's action limit)",
                           low=1, label="--horizon (H)")
+    top_horizon: int | None = _field(None, "H of the top level only: its attempts per training episode and its "
+                                           "critic's bound -H (default: --horizon)", low=1)
     episodes: int | None = _field(None, "training-episode budget (default: the domain's, "
                                         f"{D.EPISODES} for every domain)", low=0)
     steps: int | None = _field(None, "primitive-action budget, stops at whichever comes first (default: none)", low=0)
@@ -147,6 +149,8 @@ class RunConfig:
             len(self.noise) not in (1, levels) or not all(math.isfinite(x) and x >= 0 for x in self.noise)
         ):
             raise ConfigError("noise", f"needs 1 or {levels} (one per level) values >= 0 (finite), got {list(self.noise)}")
+        if self.top_horizon is not None and levels == 1:
+            raise ConfigError("top_horizon", "applies to hierarchies only (levels > 1), got 1 level")
         if self.subgoal_range is not None and levels == 1:
             raise ConfigError("subgoal_range", "applies to hierarchies only (levels > 1), got 1 level")
         if self.subgoal_range is not None and (

@@ -48,6 +48,8 @@ TRAINING_CASES = [
       for v in ("nan", "inf", "0", "-1")],
     (["--levels", "3", "--subgoal-range", "1"], "--subgoal-range needs 2 values (levels 1 to 2)"),
     (["--method", "rnd", "--levels", "1", "--subgoal-range", "1"], "--subgoal-range applies to hierarchies only"),
+    (["--method", "rnd", "--levels", "1", "--top-horizon", "5"], "--top-horizon applies to hierarchies only"),
+    (["--top-horizon", "0"], "--top-horizon must be >= 1"),
     (["--levels", "0"], "--levels must be >= 1, got 0"),
     (["--horizon", "0"], "--horizon (H) must be >= 1"),
     (["--episodes", "-1"], "--episodes must be >= 0"),
