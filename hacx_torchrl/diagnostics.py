@@ -556,7 +556,8 @@ def corridor_subgoals(agent: Hierarchy, index: int, layout: layouts.Layout, dist
         for s, g in zip(state, goal):
             lo, hi = action_box(s, low, high, level.action_range)
             ok = np.all((candidates >= lo - 1e-9) & (candidates <= hi + 1e-9), axis=1)
-            q = critic(f32(s).expand(int(ok.sum()), -1), f32(g).expand(int(ok.sum()), -1), f32(candidates[ok])).numpy()[:, 0]
+            n = int(ok.sum())
+            q = critic(f32(s).expand(n, -1), f32(g).expand(n, -1), f32(candidates[ok])).numpy()[:, 0]
             best.append(centres[ok][q.argmax()])
             q_best.append(q.max())
         p_greedy = progress(greedy[:, :2], s_along)

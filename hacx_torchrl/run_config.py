@@ -149,10 +149,9 @@ class RunConfig:
             len(self.noise) not in (1, levels) or not all(math.isfinite(x) and x >= 0 for x in self.noise)
         ):
             raise ConfigError("noise", f"needs 1 or {levels} (one per level) values >= 0 (finite), got {list(self.noise)}")
-        if self.top_horizon is not None and levels == 1:
-            raise ConfigError("top_horizon", "applies to hierarchies only (levels > 1), got 1 level")
-        if self.subgoal_range is not None and levels == 1:
-            raise ConfigError("subgoal_range", "applies to hierarchies only (levels > 1), got 1 level")
+        for name in ("top_horizon", "subgoal_range"):
+            if getattr(self, name) is not None and levels == 1:
+                raise ConfigError(name, "applies to hierarchies only (levels > 1), got 1 level")
         if self.subgoal_range is not None and (
             len(self.subgoal_range) != levels - 1 or not all(math.isfinite(x) and x > 0 for x in self.subgoal_range)
         ):
