@@ -15,9 +15,13 @@ Per method (3-level HAC, 4-level HACx), rounds alternate the versions' order; in
   together; the per-run rate is the mean of the two workers' rates.
 
 ``(learn_threads=2)`` rows repeat the one-run case with the new code's levels' updates in
-one thread (the second-core lever switched off). Workers of the same seed train identically
-(the new update path gives the old one's parameters), so every version does the same
-work; the script checks it by comparing the episodes' logged ``closest_distance``.
+two threads; ``(collect ahead)`` rows run the new code with ``--collect ahead`` (the next
+episode collected in a second process while this one's updates run: a one-episode policy
+lag, so its episodes differ from the others'). Each ``run N`` is one ``Trainer.train`` call,
+whose first episode cannot overlap with anything: ahead's rate is measured with that cost.
+The other workers of the same seed train identically (the new update path gives the old
+one's parameters), so they do the same work; the script checks it by comparing the
+episodes' logged ``closest_distance``.
 
     python benchmarks/train_throughput.py --baseline /root/wt/baseline_40fdd22
     python benchmarks/train_throughput.py --baseline DIR --rounds 1 --episodes 2   # smoke run
@@ -69,7 +73,7 @@ def fill_buffers(trainer, rows: int) -> list:
     return buffers
 
 
-def worker(method: str, seed: int, learn_threads: int | None) -> None:
+def worker(method: str, seed: int, learn_threads: int | None, collect: str | None) -> None:
     out = os.fdopen(os.dup(1), "w", buffering=1)  # protocol lines only; everything else to stderr
     os.dup2(2, 1)
     import logging
@@ -84,6 +88,8 @@ def worker(method: str, seed: int, learn_threads: int | None) -> None:
     argv = [*METHODS[method], *COMMON, "--seed", str(seed), "--out", run_dir]
     if learn_threads is not None:
         argv += ["--learn-threads", str(learn_threads)]
+    if collect is not None:
+        argv += ["--collect", collect]
     parser = experiment.build_parser("four_rooms")
     args = parser.parse_args(argv)
     if hasattr(experiment, "configs_from_args"):  # this code: a resolved RunConfig per seed
@@ -121,12 +127,15 @@ def worker(method: str, seed: int, learn_threads: int | None) -> None:
 
 # ----- driver -----
 class Worker:
-    def __init__(self, code: str, method: str, seed: int, learn_threads: int | None = None) -> None:
+    def __init__(self, code: str, method: str, seed: int, learn_threads: int | None = None,
+                 collect: str | None = None) -> None:
         env = {**os.environ, "PYTHONPATH": code, "OMP_NUM_THREADS": "1", "MKL_NUM_THREADS": "1",
                "MUJOCO_GL": os.environ.get("MUJOCO_GL", "egl")}
         cmd = [sys.executable, str(HERE), "--worker", method, "--seed", str(seed)]
         if learn_threads is not None:
             cmd += ["--learn-threads", str(learn_threads)]
+        if collect is not None:
+            cmd += ["--collect", collect]
         self.log = tempfile.NamedTemporaryFile("w", prefix=f"train_tp_{method}_{seed}_", suffix=".log", delete=False)
         self.proc = subprocess.Popen(cmd, cwd=code, env=env, stdin=subprocess.PIPE, stdout=subprocess.PIPE,
                                      stderr=self.log, text=True, bufsize=1)
@@ -162,9 +171,10 @@ def run_together(workers: list[Worker], n: int) -> list[dict]:
 
 
 def bench_method(method: str, baseline: str, rounds: int, episodes: int, pause: list[int]) -> tuple[list, dict]:
-    versions = {"baseline": (baseline, None), "new": (str(ROOT), 1), "new2": (str(ROOT), 2)}
+    versions = {"baseline": (baseline, None, None), "new": (str(ROOT), 1, None), "new2": (str(ROOT), 2, None),
+                "ahead": (str(ROOT), 1, "ahead")}
     # new2 only in the one-run case: there the second core is free for the levels' threads
-    workers = {(v, s): Worker(code, method, s, lt) for v, (code, lt) in versions.items() for s in (0, 1)
+    workers = {(v, s): Worker(code, method, s, lt, c) for v, (code, lt, c) in versions.items() for s in (0, 1)
                if s == 0 or v != "new2"}
     try:
         for w in workers.values():
@@ -186,12 +196,13 @@ def bench_method(method: str, baseline: str, rounds: int, episodes: int, pause: 
             eph = {v: 3600 * episodes / one[v]["seconds"] for v in versions}
             eph2 = {v: statistics.mean(3600 * episodes / x["seconds"] for x in two[v]) for v in two}
             for case, rate in (("one run", eph), ("two runs, per run", eph2)):
-                for v, label in (("new", " (learn_threads=1)"), ("new2", " (learn_threads=2)")):
+                for v, label in (("new", " (learn_threads=1)"), ("new2", " (learn_threads=2)"),
+                                 ("ahead", " (collect ahead)")):
                     if v in rate:
                         rows.append({"case": f"{method}, {case}{label}", "round": r,
                                      "baseline_eph": round(rate["baseline"]), "new_eph": round(rate[v]),
                                      "speedup": round(rate[v] / rate["baseline"], 3)})
-            print(f"{method} round {r}: " + ", ".join(f"{x['case']}: {x['speedup']:.2f}x" for x in rows[-3:]),
+            print(f"{method} round {r}: " + ", ".join(f"{x['case']}: {x['speedup']:.2f}x" for x in rows[-5:]),
                   flush=True)
         _signal(pause, signal.SIGCONT)
         base = episodes_seen["baseline"]
@@ -201,7 +212,7 @@ def bench_method(method: str, baseline: str, rounds: int, episodes: int, pause: 
         for v, p in profile.items():
             summary[v] = {"collect_s": statistics.median(p["collect"]), "learn_s": statistics.median(p["learn"]),
                           "rnd_updates": len(p["rnd"]), "rnd_update_s": statistics.mean(p["rnd"]) if p["rnd"] else None,
-                          "identical_episodes": same.get(v, True)}
+                          "identical_episodes": same.get(v, v == "baseline")}  # ahead: lagged by design
         return rows, summary
     finally:
         _signal(pause, signal.SIGCONT)
@@ -223,9 +234,10 @@ def main() -> None:
     p.add_argument("--worker", choices=list(METHODS), help=argparse.SUPPRESS)
     p.add_argument("--seed", type=int, default=0, help=argparse.SUPPRESS)
     p.add_argument("--learn-threads", type=int, default=None, help=argparse.SUPPRESS)
+    p.add_argument("--collect", default=None, help=argparse.SUPPRESS)
     args = p.parse_args()
     if args.worker:
-        worker(args.worker, args.seed, args.learn_threads)
+        worker(args.worker, args.seed, args.learn_threads, args.collect)
         return
     from update_throughput import write_csv  # this folder's CSV writer (the driver only)
 

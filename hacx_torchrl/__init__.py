@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from hacx_torchrl.collector import HierarchicalCollector, level_key, split_batch
+from hacx_torchrl.collector_process import CollectorProcess
 from hacx_torchrl.goal_env import GoalEnv
 from hacx_torchrl.hierarchy import PRESETS, Hierarchy, HierarchyConfig, preset
 from hacx_torchrl.curiosity import CuriosityReward, ForwardModel
@@ -17,6 +18,7 @@ from hacx_torchrl.transition import TransitionType
 __all__ = [
     "BoundedCritic",
     "CSVLogger",
+    "CollectorProcess",
     "CuriosityReward",
     "ForwardModel",
     "GoalActor",

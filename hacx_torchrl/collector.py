@@ -201,6 +201,7 @@ class HierarchicalCollector(Collector):
         self._rng = np.random.default_rng()
         self._episode = 0
         self._eval_goals, self._eval_count = None, 0  # evaluate(goals=): the chosen end goals, in turn
+        self._pinned = None  # set_actors(): numpy actors to use instead of the policy's
         #: optional ``fn(collector)`` called after every primitive action (rendering, debugging)
         self.on_step = None
         self._setup_levels()
@@ -275,6 +276,16 @@ class HierarchicalCollector(Collector):
         finally:
             self._eval_goals = None
 
+    def set_actors(self, actors: tuple[list, object | None] | None) -> None:
+        """Act with these numpy actors (:meth:`Hierarchy.numpy_actors`'s output) from now on.
+
+        By default every batch snapshots the policy's actors when it starts; a collector that
+        does not own the learner's networks (e.g. in another process,
+        :class:`~hacx_torchrl.collector_process.CollectorProcess`) is sent them instead.
+        ``None``: back to snapshotting the policy.
+        """
+        self._pinned = actors
+
     def set_seed(self, seed: int, static_seed: bool = False) -> int:
         out = super().set_seed(seed, static_seed=static_seed)
         self._rng = np.random.default_rng(seed)
@@ -308,7 +319,7 @@ class HierarchicalCollector(Collector):
 
     # ----- the episode loop -----
     def _collect(self, frames: int, test: bool, num_episodes: int | None = None) -> TensorDict:
-        self._actors, self._explorer = self.agent.numpy_actors()
+        self._actors, self._explorer = self._pinned if self._pinned is not None else self.agent.numpy_actors()
         episodes, visited, steps = [], [], 0
         while (num_episodes is None and (steps < frames or not episodes)) or (
             num_episodes is not None and len(episodes) < num_episodes

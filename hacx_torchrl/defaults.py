@@ -57,6 +57,14 @@ GOAL_INPUT = "absolute"
 PENALTY_GOALS = ("goal", "also-subgoal")
 PENALTY_GOAL = "goal"
 
+# How training episodes are collected. serial: HAC's loop, each episode acting with the actors
+# its predecessor's updates left. ahead: the next episode runs in a second process
+# (CollectorProcess) while this one's updates run, acting with the actors from before them: a
+# one-episode policy lag, which changes what is learned, for a second core's throughput
+# (docs/benchmarks.md, "Collecting ahead").
+COLLECTS = ("serial", "ahead")
+COLLECT = "serial"
+
 # ----- the schedule (TrainerConfig) -----
 EPISODES = 1000  # this project's budget per run (HAC's four rooms ran 1,000+)
 PRETRAIN_EPISODES = 30  # HAC's four rooms: 30 pre-training episodes

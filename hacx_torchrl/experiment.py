@@ -172,7 +172,7 @@ def build_run(config: RunConfig, run_dir: str, *, progress: bool = True, device:
         episodes=config.episodes, max_steps=config.steps, pretrain_episodes=config.pretrain, updates=config.updates,
         batch_size=config.batch_size, eval_every=config.eval_every, test_episodes=config.test_episodes,
         checkpoint_every=config.checkpoint_every, seed=config.seed, progress=progress,
-        device=device, learn_threads=learn_threads, explore_reward=config.explore_reward,
+        device=device, learn_threads=learn_threads, explore_reward=config.explore_reward, collect=config.collect,
     )
     return Trainer(env, hierarchy, cfg, run_dir=run_dir, rnd=rnd, run_config=config.to_dict())
 

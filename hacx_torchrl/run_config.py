@@ -124,6 +124,9 @@ class RunConfig:
     penalty_goals: str = _field(D.PENALTY_GOAL, "the goals of a subgoal-test penalty row: goal (HAC's: the level's "
                                 "goal) or also-subgoal (also a row whose goal is the missed subgoal itself)",
                                 choices=D.PENALTY_GOALS)
+    collect: str = _field(D.COLLECT, "serial (HAC's: collect an episode, then learn from it) or ahead (the next "
+                          "episode is collected in a second process while this one's updates run, with the actors "
+                          "from before them: a one-episode policy lag, for a second core)", choices=D.COLLECTS)
     checkpoint_every: int = _field(D.CHECKPOINT_EVERY, "training episodes between checkpoints (0: only at the end)",
                                    low=0)
 

@@ -20,6 +20,7 @@ from tqdm.auto import tqdm
 from hacx_torchrl import defaults as D
 from hacx_torchrl.checkpoint import latest_checkpoint, load_checkpoint, save_checkpoint
 from hacx_torchrl.collector import HierarchicalCollector, level_key, split_batch
+from hacx_torchrl.collector_process import CollectorProcess
 from hacx_torchrl.csv_logger import CSVLogger
 from hacx_torchrl.curiosity import CuriosityReward
 from hacx_torchrl.goal_env import GoalEnv
@@ -59,6 +60,13 @@ class TrainerConfig:
             recomputes it at every sample with the current predictor; ``"stored"`` judges each
             row once when it is stored, with its phase's predictor, and keeps it (HAC's code
             stores rewards with the transition).
+        collect: how training episodes are collected (``D.COLLECTS``): ``"serial"`` (HAC's:
+            collect, then learn) or ``"ahead"``: the next episode runs in a
+            :class:`~hacx_torchrl.collector_process.CollectorProcess` while this one's updates
+            run, acting with the actors from before them (a one-episode policy lag; a second
+            core's throughput). Evaluations use this process's collector and current actors.
+            A resumed ``"ahead"`` run does not replay its uninterrupted twin exactly (the episode
+            in flight at the checkpoint is collected again, with the checkpoint's actors).
         map_resolution: cell size (goal-space units, metres for (x, y)) of the visitation
             map: the CSV's ``visited_cells`` counts the distinct cells reached so far, and
             with an RND curriculum ``maps/phase_<k>.npz`` keeps each phase's RND goal map
@@ -83,6 +91,7 @@ class TrainerConfig:
     device: str = "cpu"
     learn_threads: int = 1  # 2 threads measured slower on 2 quiet cores (docs/benchmarks.md)
     explore_reward: str = D.EXPLORE_REWARD
+    collect: str = D.COLLECT
     map_resolution: float = D.MAP_RESOLUTION
     progress: bool = True
 
@@ -108,6 +117,8 @@ class TrainerConfig:
                 bad(name, "a finite number > 0")
         if self.explore_reward not in D.EXPLORE_REWARDS:
             bad("explore_reward", " or ".join(map(repr, D.EXPLORE_REWARDS)))
+        if self.collect not in D.COLLECTS:
+            bad("collect", " or ".join(map(repr, D.COLLECTS)))
         try:
             torch.device(self.device)
         except (RuntimeError, TypeError):
@@ -315,37 +326,58 @@ class Trainer:
         bar = tqdm(total=cfg.episodes, initial=self.episode, disable=not cfg.progress, desc="train")
         if self.episode == 0:
             self.evaluate()
-        while self.episode < cfg.episodes and (cfg.max_steps is None or self.total_steps < cfg.max_steps):
-            t0 = time.perf_counter()
-            batch = self.collector.rollout()  # one whole training episode
-            self.store(batch)
-            t1 = time.perf_counter()
-            metrics = self.learn()
-            t2 = time.perf_counter()
-            ep = batch["episodes"]
-            self.total_steps += int(ep["steps"].sum())
-            self.wall_time += t2 - t0
-            row = {
-                "episode": self.episode, "kind": "train", "total_steps": self.total_steps,
-                "success": float(ep["success"].float().mean()),
-                "closest_distance": float(ep["closest_distance"].mean()), "steps": int(ep["steps"].sum()),
-                "flips": int(ep["flips"].sum()), "explore": bool(ep["explore"].any()),
-                "collect_time": t1 - t0, "learn_time": t2 - t1, "wall_time": self.wall_time, **metrics,
-            }
-            row["visited_cells"] = int((self.visits > 0).sum())
-            if self.rnd is not None:
-                row["rnd_phase"] = self.rnd.phase
-            self.logger.log(row)
-            self.episode += 1
-            bar.update(1)
-            last = self.episode == cfg.episodes or (cfg.max_steps is not None and self.total_steps >= cfg.max_steps)
-            if self.episode % cfg.eval_every == 0 or last:
-                ev = self.evaluate()
-                bar.set_postfix(success=f"{ev['success']:.2f}", dist=f"{ev['closest_distance']:.2f}")
-            if (cfg.checkpoint_every and self.episode % cfg.checkpoint_every == 0) or last:
-                self.save_checkpoint()
+        ahead = CollectorProcess(self.collector) if cfg.collect == "ahead" and not self._done() else None
+        try:
+            if ahead is not None:
+                ahead.request(self.agent)
+            while not self._done():
+                self._train_episode(ahead, bar)
+        finally:
+            if ahead is not None:
+                ahead.close()
         bar.close()
         return self.logger.read()
+
+    def _done(self) -> bool:
+        cfg = self.config
+        return self.episode >= cfg.episodes or (cfg.max_steps is not None and self.total_steps >= cfg.max_steps)
+
+    def _train_episode(self, ahead: CollectorProcess | None, bar: tqdm) -> None:
+        """One training episode: collect (or take the one collected ahead), store, learn, log."""
+        cfg = self.config
+        t0 = time.perf_counter()
+        if ahead is None:
+            batch = self.collector.rollout()  # one whole training episode
+        else:
+            batch = ahead.result()
+            if self.episode + 1 < cfg.episodes:  # the next one, with the actors before this one's updates
+                ahead.request(self.agent)
+        self.store(batch)
+        t1 = time.perf_counter()
+        metrics = self.learn()
+        t2 = time.perf_counter()
+        ep = batch["episodes"]
+        self.total_steps += int(ep["steps"].sum())
+        self.wall_time += t2 - t0
+        row = {
+            "episode": self.episode, "kind": "train", "total_steps": self.total_steps,
+            "success": float(ep["success"].float().mean()),
+            "closest_distance": float(ep["closest_distance"].mean()), "steps": int(ep["steps"].sum()),
+            "flips": int(ep["flips"].sum()), "explore": bool(ep["explore"].any()),
+            "collect_time": t1 - t0, "learn_time": t2 - t1, "wall_time": self.wall_time, **metrics,
+        }
+        row["visited_cells"] = int((self.visits > 0).sum())
+        if self.rnd is not None:
+            row["rnd_phase"] = self.rnd.phase
+        self.logger.log(row)
+        self.episode += 1
+        bar.update(1)
+        last = self._done()
+        if self.episode % cfg.eval_every == 0 or last:
+            ev = self.evaluate()
+            bar.set_postfix(success=f"{ev['success']:.2f}", dist=f"{ev['closest_distance']:.2f}")
+        if (cfg.checkpoint_every and self.episode % cfg.checkpoint_every == 0) or last:
+            self.save_checkpoint()
 
     def store(self, batch: TensorDictBase) -> None:
         """Extend the per-level buffers; feed the RND curriculum the visited states (its update is in :meth:`learn`)."""

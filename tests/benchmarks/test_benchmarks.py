@@ -46,15 +46,16 @@ def test_collector_throughput(tmp_path):
     assert _rows(tmp_path / "collector_throughput_profile.csv") == 2  # d1 and e-own profiled
 
 
-@pytest.mark.learning  # five worker processes, each an ant four-rooms run filled past the batch size: ~1-2 min
+@pytest.mark.learning  # seven worker processes, each an ant four-rooms run filled past the batch size: ~1-2 min
 def test_train_throughput_workers_run_both_code_trees(tmp_path):
     # this checkout as its own "baseline": the workers' protocol and the CSVs, not a speed
     out = _run("train_throughput.py", "--baseline", ROOT, "--methods", "hac3", "--rounds", "1", "--episodes", "1",
                "--results", str(tmp_path))
     assert "episodes identical to the baseline's (closest_distance per episode): {'new': True, 'new2': True}" in out.stdout
     df = pd.read_csv(tmp_path / "train_throughput.csv")
-    assert list(df.columns) == ["case", "round", "baseline_eph", "new_eph", "speedup"] and len(df) == 3
-    assert _rows(tmp_path / "train_throughput_profile.csv") == 3  # baseline, new, new1
+    assert list(df.columns) == ["case", "round", "baseline_eph", "new_eph", "speedup"] and len(df) == 5
+    assert df["case"].str.endswith("(collect ahead)").sum() == 2  # one run and two runs
+    assert _rows(tmp_path / "train_throughput_profile.csv") == 4  # baseline, new, new2, ahead
 
 
 def test_sync_wait_share_is_the_idle_share_of_worker_time():

@@ -38,6 +38,7 @@ TRAINING_CASES = [
     (["--explore-critic", "tanh"], "argument --explore-critic: invalid choice: 'tanh' (choose from 'sigmoid', 'linear')"),
     (["--explore-reward", "later"], "argument --explore-reward: invalid choice: 'later' (choose from 'current', 'stored')"),
     (["--penalty-goals", "any"], "argument --penalty-goals: invalid choice: 'any' (choose from 'goal', 'also-subgoal')"),
+    (["--collect", "parallel"], "argument --collect: invalid choice: 'parallel' (choose from 'serial', 'ahead')"),
     # "--flag=-inf": argparse reads a separate "-inf" as an option
     *[([f"--tau={v}"], "--tau must be in [0, 1] (a finite number)") for v in ("nan", "inf", "-inf", "1.5")],
     *[([f"--random-action-prob={v}"], "--random-action-prob must be in [0, 1]") for v in ("nan", "inf", "-0.1")],

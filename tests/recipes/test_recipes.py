@@ -102,7 +102,7 @@ def test_noise_random_and_pretrain_flags_reach_the_run(tmp_path):
     argv = ["--walker", "point", "--levels", "2", "--noise", "0.1", "0.3", "--random-action-prob", "0.2", "--pretrain", "0",
             "--subgoal-velocity", "on", "--rnd-update-steps", "50", "--rnd-epsilon", "0.3", "--explore-critic", "linear",
             "--input-scale", "bounds", "--goal-input", "relative", "--explore-reward", "stored", "--subgoal-range", "0.5",
-            "--penalty-goals", "also-subgoal", "--horizon", "4", "--top-horizon", "7"]
+            "--penalty-goals", "also-subgoal", "--horizon", "4", "--top-horizon", "7", "--collect", "ahead"]
     [config] = configs_from_args(parser, parser.parse_args(argv), "reacher")
     trainer = build_run(config, str(tmp_path / "run"))
     assert (trainer.rnd.update_steps, trainer.rnd.epsilon) == (50, 0.3)
@@ -114,6 +114,7 @@ def test_noise_random_and_pretrain_flags_reach_the_run(tmp_path):
     assert [lvl.noise for lvl in trainer.agent.levels] == [0.1, 0.3]
     assert [lvl.horizon for lvl in trainer.agent.levels] == [4, 7] and top.q_bound == 7.0  # -H of the top level
     assert trainer.collector.horizon == [4, 7] and trainer.agent.config.penalty_goals == "also-subgoal"
+    assert trainer.config.collect == "ahead"
     assert trainer.agent.levels[0].action_range is None and top.action_range[2].tolist() == [0.5] * 4
     assert top.explore_actor.module.action_range[2].tolist() == [0.5] * 4  # pi_e proposes in the same box
     assert [lvl.random_action_prob for lvl in trainer.agent.levels] == [0.2, 0.2]
@@ -133,13 +134,14 @@ def test_noise_random_and_pretrain_flags_reach_the_run(tmp_path):
     assert build_run(defaults, str(tmp_path / "default")).agent.levels[0].actor.module.goal_proj is None  # absolute
     assert build_run(defaults, str(tmp_path / "default")).agent.levels[-1].action_range is None  # anywhere (HAC)
     assert build_run(defaults, str(tmp_path / "default")).agent.config.penalty_goals == "goal"  # HAC's
+    assert build_run(defaults, str(tmp_path / "default")).config.collect == D.COLLECT == "serial"  # HAC's loop
     assert {lvl.horizon for lvl in build_run(defaults, str(tmp_path / "default")).agent.levels} == {D.HORIZON}
     assert (RNDCurriculum(input_low=[0.0], input_high=[1.0]).update_steps, defaults.rnd_epsilon) == (500, 0.5)
     # a run made before these flags existed (no such fields in its config.json) still resumes
     old = {k: v for k, v in defaults.to_dict().items()
            if k not in ("noise", "random_action_prob", "pretrain", "subgoal_velocity", "checkpoint_every",
                          "rnd_update_steps", "rnd_epsilon", "explore_critic", "input_scale", "goal_input",
-                         "explore_reward", "subgoal_range", "penalty_goals", "top_horizon")}
+                         "explore_reward", "subgoal_range", "penalty_goals", "top_horizon", "collect")}
     (tmp_path / "old").mkdir()
     (tmp_path / "old" / "config.json").write_text(json.dumps(old))
     _claim(parser, str(tmp_path / "old"), defaults, resume=True)  # no SystemExit
@@ -149,6 +151,7 @@ def test_noise_random_and_pretrain_flags_reach_the_run(tmp_path):
     assert rebuilt.config.explore_reward == "current"  # and their reward, recomputed at every sample
     assert rebuilt.agent.levels[-1].action_range is None  # and subgoals anywhere (HAC's)
     assert rebuilt.agent.config.penalty_goals == "goal" and rebuilt.agent.levels[-1].horizon == defaults.horizon
+    assert rebuilt.config.collect == "serial"
 
 
 def test_out_folder_holding_another_run_is_refused(tmp_path):
@@ -166,9 +169,11 @@ def test_out_folder_holding_another_run_is_refused(tmp_path):
     assert junk.returncode == 2 and "not empty" in junk.stderr
 
 
-def test_resume_after_sigkill(tmp_path):
+@pytest.mark.parametrize("collect", ["serial", "ahead"])
+def test_resume_after_sigkill(tmp_path, collect):
     out = tmp_path / "run"
-    args = [*TINY, "--method", "hacx", "--episodes", "40", "--checkpoint-every", "3", "--out", str(out)]
+    args = [*TINY, "--method", "hacx", "--episodes", "40", "--checkpoint-every", "3", "--out", str(out),
+            "--collect", collect]
     env = {**os.environ, "OMP_NUM_THREADS": "1"}
     proc = subprocess.Popen([sys.executable, os.path.join(ROOT, "recipes", "reacher.py"), *args], cwd=ROOT, env=env,
                             stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
