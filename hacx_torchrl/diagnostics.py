@@ -27,7 +27,7 @@ from hacx_torchrl.transition import TransitionType
 __all__ = ["level_goal_space", "hindsight_goal_stats", "actor_saturation", "q_action_spread", "greedy_reach",
            "walking_speed", "path_reach", "visited_frontier", "subgoal_distance",
            "subgoal_walls", "critic_saturation", "novelty_coverage", "heading_by_position", "direction_reach",
-           "attempt_novelty", "corridor_subgoals"]
+           "attempt_novelty", "corridor_subgoals", "waypoint_reach"]
 
 
 def _check_index(agent: Hierarchy, index: int) -> None:
@@ -566,4 +566,94 @@ def corridor_subgoals(agent: Hierarchy, index: int, layout: layouts.Layout, dist
                    best_progress=float(np.median(progress(np.array(best), s_along))),
                    q_best=float(np.mean(q_best)), q_greedy=float(q_greedy.mean()))
         out.append(row)
+    return out
+
+
+def waypoint_reach(collector, layout: layouts.Layout, spacings: Sequence[float], *, episodes: int = 2,
+                   cell: float = 0.5, margin: float = 1.0) -> list[dict[str, float]]:
+    """Can the levels below the top follow a maze's corridor when the top level's subgoals are reachable?
+
+    Greedy test episodes of ``collector`` (a point-mass hierarchy, state ``(x, y, ...)``) on
+    the task's own goal, in which the top level's actor is replaced by a waypoint oracle: at
+    each top-level attempt it proposes, at rest, the cell centre ``S`` m further along the
+    shortest path from the state to the goal over the cells at least ``margin`` m from every
+    wall (4-connected, descending the goal's path-distance field: the corridor's middle, not
+    its inner corners; the goal itself once it is nearer). ``S = 0`` keeps the hierarchy's
+    own top level, measured the same way. A hierarchy whose lower levels route around the
+    walls reaches the goal with some ``S``; if it does with the oracle and not with ``S = 0``,
+    the top level's choice of subgoals is what fails.
+
+    Returns per spacing ``S``: ``episodes``, ``success`` (share), ``furthest`` (median over the
+    episodes of the farthest path distance from the start region's centre reached, m),
+    ``attempts`` (mean top-level attempts per episode), ``progress`` (median path distance
+    gained per attempt, m) and ``actions`` (median primitive actions per attempt).
+    """
+    if episodes < 1 or any(not (0 <= s < float("inf")) for s in spacings):
+        raise ValueError(f"waypoint_reach: need episodes >= 1 and finite spacings >= 0, got {episodes} and {list(spacings)}")
+    agent = collector.agent
+    centres, along = layouts.corridor_cells(layout, cell=cell)
+    grid = layouts.occupancy_grid(layout, cell=cell, margin=margin)
+    inner = np.array([grid.center(iy, ix) for iy, ix in zip(*np.nonzero(grid.free))]).reshape(-1, 2)
+    project_sub, state_dim = agent.task_spec.project_subgoal, agent.task_spec.state_dim
+    to_goal: dict[tuple, np.ndarray] = {}  # the goal's path-distance field, per goal cell
+
+    def path(xy: np.ndarray) -> np.ndarray:  # path distance from the start of each point's nearest corridor cell
+        return np.concatenate([along[np.linalg.norm(centres[None] - part[:, None], axis=-1).argmin(1)]
+                               for part in np.array_split(xy, max(1, len(xy) // 256))])
+
+    def waypoint(xy: np.ndarray, goal_xy: np.ndarray, spacing: float) -> np.ndarray:
+        key = grid.index(goal_xy)
+        if key not in to_goal:
+            to_goal[key] = layouts.path_distances(grid, goal_xy)
+        dist = to_goal[key]
+        ny, nx = dist.shape
+        here = grid.index(xy)
+        if not np.isfinite(dist[here]):  # within the margin of a wall: from the nearest cell outside it
+            here = grid.index(inner[np.linalg.norm(inner - xy, axis=1).argmin()])
+        start = dist[here]
+        while start - dist[here] < spacing and dist[here] > 0:
+            iy, ix = here
+            here = min(((iy + dy, ix + dx) for dy, dx in ((1, 0), (-1, 0), (0, 1), (0, -1))
+                        if 0 <= iy + dy < ny and 0 <= ix + dx < nx), key=lambda c: dist[c])
+        return goal_xy if dist[here] == 0 else grid.center(*here)
+
+    def at_rest(xy: np.ndarray) -> np.ndarray:
+        state = np.zeros(state_dim)
+        state[:2] = xy
+        return project_sub(state[None])[0]
+
+    out, hook = [], collector.on_step
+    try:
+        for spacing in spacings:
+            calls, positions, summary = [], [], []
+            actors, explorer = agent.numpy_actors()
+            own = actors[-1]
+
+            def top(observation, goal, own=own, spacing=spacing):
+                calls.append((collector._steps, float(path(observation[None, :2])[0])))
+                if spacing == 0:
+                    return own(observation, goal)
+                return at_rest(waypoint(observation[:2], np.asarray(goal[:2], dtype=np.float64), spacing))
+
+            collector.set_actors((actors[:-1] + [top], explorer))
+            collector.on_step = lambda c: positions.append(c._trace[c._steps, :2].copy())
+            for _ in range(episodes):
+                calls.clear()
+                positions.clear()
+                ep = collector.evaluate(1)
+                steps = int(ep["steps"][0])
+                reached = path(np.asarray(positions)) if positions else np.zeros(1)
+                marks = calls + [(steps, float(reached[-1]))]
+                per = [(b[1] - a[1], b[0] - a[0]) for a, b in zip(marks[:-1], marks[1:])]
+                summary.append((float(ep["success"][0]), float(reached.max()), len(calls), per))
+            per = [p for s in summary for p in s[3]]
+            out.append({"spacing": float(spacing), "episodes": episodes,
+                        "success": float(np.mean([s[0] for s in summary])),
+                        "furthest": float(np.median([s[1] for s in summary])),
+                        "attempts": float(np.mean([s[2] for s in summary])),
+                        "progress": float(np.median([p[0] for p in per])) if per else float("nan"),
+                        "actions": float(np.median([p[1] for p in per])) if per else float("nan")})
+    finally:
+        collector.set_actors(None)
+        collector.on_step = hook
     return out

@@ -10,7 +10,9 @@ how far along the maze the greedy hierarchy reaches goals the run visited. For a
 first prints the visited frontier (how far along the corridor the run's visits go).
 ``--corridor-distances`` prints, per level above 0, whether its greedy subgoals and its critic's
 best ones follow a maze's corridor towards goals D m further along it (``diagnostics.corridor_subgoals``)
-and stops. ``--rnd-maps`` prints, per RND phase, how the "new" region sits against the states visited
+and stops. ``--waypoints S...`` runs greedy episodes on the task's goal with the top level replaced by
+waypoints S m apart along the shortest path (S = 0: its own subgoals): can the levels below cross the
+maze when the top level's subgoals are reachable? (``diagnostics.waypoint_reach``), and stops. ``--rnd-maps`` prints, per RND phase, how the "new" region sits against the states visited
 before the phase (``diagnostics.novelty_coverage``) and stops.
 
 Example:
@@ -18,6 +20,7 @@ Example:
     python recipes/diagnose.py runs/results/slow_point_spiral_maze/hacx/seed_0 --path-distances 10 25 50 100
     python recipes/diagnose.py runs/results/slow_point_open_field/hacx/seed_0 --rnd-maps
     python recipes/diagnose.py runs/results/slow_point_spiral_maze/hacx/seed_0 --corridor-distances 20 80 250
+    python recipes/diagnose.py runs/results/slow_point_spiral_maze/hacx/seed_0 --waypoints 0 5 10 20 --trials 2
 """
 
 import argparse
@@ -34,7 +37,7 @@ from hacx_torchrl.diagnostics import (actor_saturation, attempt_novelty, corrido
                                       heading_by_position,
                                       hindsight_goal_stats, path_reach,
                                       novelty_coverage, q_action_spread, subgoal_distance,
-                                      subgoal_walls, visited_frontier)
+                                      subgoal_walls, visited_frontier, waypoint_reach)
 from hacx_torchrl.experiment import open_run
 
 if __name__ == "__main__":
@@ -55,6 +58,9 @@ if __name__ == "__main__":
     p.add_argument("--corridor-distances", type=float, nargs="+", default=[], metavar="D",
                    help="point walker in a maze: each level's subgoals towards goals D m further along the corridor, "
                         "from states every 10 m of it; then stop")
+    p.add_argument("--waypoints", type=float, nargs="+", default=[], metavar="S",
+                   help="point walker in a maze: --trials greedy episodes per S with the top level's subgoals "
+                        "S m apart along the shortest path to the goal (0: its own); then stop")
     p.add_argument("--rnd-maps", action="store_true",
                    help="per RND phase: the new region against the states visited before it (from maps/), then stop")
     p.add_argument("--attempts", type=int, default=0, metavar="N",
@@ -68,6 +74,8 @@ if __name__ == "__main__":
         p.error(f"--path-distances must be finite numbers >= 0, got {args.path_distances}")
     if not all(0 < d < float("inf") for d in args.corridor_distances):
         p.error(f"--corridor-distances must be finite numbers > 0, got {args.corridor_distances}")
+    if not all(0 <= d < float("inf") for d in args.waypoints):
+        p.error(f"--waypoints must be finite numbers >= 0, got {args.waypoints}")
     if not all(0 < d < float("inf") for d in args.distances):
         p.error(f"--distances must be finite numbers > 0, got {args.distances}")
     if not all(0 < r < float("inf") for r in args.direction_radii):
@@ -85,7 +93,7 @@ if __name__ == "__main__":
     agent = trainer.agent
     layout = getattr(getattr(trainer.env.base_env, "task", None), "layout", None)
     for flag, given in (("--path-distances", args.path_distances), ("--frontier-only", args.frontier_only),
-                        ("--corridor-distances", args.corridor_distances)):
+                        ("--corridor-distances", args.corridor_distances), ("--waypoints", args.waypoints)):
         if given and layout is None:
             p.error(f"{flag}: the run's task has no layout (a hacx_envs navigation task)")
     print(f"{args.run}: episode {trainer.episode}")
@@ -105,6 +113,16 @@ if __name__ == "__main__":
             for r in corridor_subgoals(agent, i, layout, args.corridor_distances):
                 print(f"{i:5d}  {r['distance']:5g}  {r['states']:6d}  {r['progress']:+15.1f}  {r['forward']:7.2f}  "
                       f"{r['inside']:9.2f}  {r['q_greedy']:8.2f}  {r['best_progress']:+22.1f}  {r['q_best']:6.2f}")
+        raise SystemExit(0)
+    if args.waypoints:
+        if agent.levels[0].action_dim != 2 or agent.num_levels < 2:
+            p.error("--waypoints: needs a point-walker hierarchy (states (x, y, vx, vy), 2 or more levels)")
+        print(f"greedy episodes on the task's goal, the top level's subgoals S m apart along the shortest path "
+              f"(S = 0: its own), {args.trials} per S:")
+        print("    S (m)  success  furthest along (m)  top attempts  progress per attempt (m)  actions per attempt")
+        for r in waypoint_reach(trainer.collector, layout, args.waypoints, episodes=args.trials):
+            print(f"  {r['spacing']:7g}  {r['success']:7.2f}  {r['furthest']:18.1f}  {r['attempts']:12.1f}  "
+                  f"{r['progress']:24.1f}  {r['actions']:19.0f}")
         raise SystemExit(0)
     if args.attempts:
         if trainer.rnd is None:

@@ -16,7 +16,7 @@ from hacx_torchrl.diagnostics import (actor_saturation, attempt_novelty, critic_
                                       hindsight_goal_stats, novelty_coverage,
                                       path_reach,
                                       q_action_spread, subgoal_distance, subgoal_walls, visited_frontier,
-                                      walking_speed)
+                                      walking_speed, waypoint_reach)
 from test_collector import make
 from toy import line_spec
 
@@ -340,3 +340,33 @@ def test_corridor_subgoals_measures_progress_along_the_spiral(monkeypatch):
     with pytest.raises(ValueError, match="level >= 1"):
         corridor_subgoals(agent, 0, layout, [3.0])
     assert np.isnan(corridor_subgoals(agent, 1, layout, [1e4])[0]["progress"])  # no state that far from the end
+
+
+def test_waypoint_reach_separates_the_top_levels_subgoals_from_the_levels_below(monkeypatch):
+    env = GoalEnv(hacx_envs.load("point", "spiral_maze", task_kwargs={"random": 0}))  # 1 m per action at full force
+    layout = env.base_env.task.layout
+    agent = Hierarchy(preset("hac", levels=2, horizon=5), env.hierarchy_spec)
+    own = lambda obs, goal: obs[:2].copy()  # noqa: E731  the top level's own actor: the state itself, met at once
+    still = lambda obs, goal: np.zeros(2)  # noqa: E731  level 0 never pushes
+    # level 0 pushes towards its subgoal and brakes (state (x, y, vx, vy)): it follows the corridor if its subgoals do
+    seek = lambda obs, goal: np.clip(goal[:2] - obs[:2] - 0.5 * obs[2:4], -1.0, 1.0)  # noqa: E731
+    col = HierarchicalCollector(env, agent, frames_per_batch=1, max_frames_per_traj=50)
+    monkeypatch.setattr(agent, "numpy_actors", lambda: ([still, own], None))
+    hook = col.on_step = lambda c: None
+    own_row, oracle_row = waypoint_reach(col, layout, [0.0, 6.0], episodes=1)
+    # hand-counted, 50 actions: S = 0 runs the own top level, whose subgoal (the state) level 0 meets
+    # in one action; the oracle's, 6 m away, takes level 0's whole H = 5 actions, going nowhere
+    assert (own_row["attempts"], own_row["actions"], own_row["progress"]) == (50.0, 1.0, 0.0)
+    assert (oracle_row["attempts"], oracle_row["actions"], oracle_row["progress"]) == (10.0, 5.0, 0.0)
+    for row in (own_row, oracle_row):
+        assert row["success"] == 0.0 and row["furthest"] <= 0.5  # the start cell
+    assert col._pinned is None and col.on_step is hook  # the collector is left as it was
+    col = HierarchicalCollector(env, agent, frames_per_batch=1, max_frames_per_traj=1500)
+    monkeypatch.setattr(agent, "numpy_actors", lambda: ([seek, own], None))
+    [row] = waypoint_reach(col, layout, [6.0], episodes=1)
+    _, along = layouts.corridor_cells(layout)
+    goal_along = along[np.linalg.norm(layouts.corridor_cells(layout)[0] - layout.goal.low - 0.5, axis=1).argmin()]
+    assert row["success"] == 1.0 and row["furthest"] >= goal_along - 1.0  # waypoints 6 m apart: through the spiral
+    assert 2.0 <= row["progress"] <= 6.5 and row["attempts"] >= goal_along / 6.5
+    with pytest.raises(ValueError, match="spacings >= 0"):
+        waypoint_reach(col, layout, [-1.0])

@@ -164,6 +164,7 @@ INSPECT_CASES = [
     (["diagnose.py", "{run}", "--distances", "nan"], "--distances must be finite numbers > 0"),
     (["diagnose.py", "{run}", "--far", "inf"], "--far must be a finite number > 0"),
     (["diagnose.py", "{run}", "--corridor-distances", "0"], "--corridor-distances must be finite numbers > 0"),
+    (["diagnose.py", "{run}", "--waypoints", "-1"], "--waypoints must be finite numbers >= 0"),
     (["diagnose.py", "{run}", "--heading-radii", "-1"], "--heading-radii must be finite numbers >= 0"),
     (["diagnose.py", "{run}", "--direction-radii", "0"], "--direction-radii must be finite numbers > 0"),
     (["diagnose.py", "{run}", "--rnd-maps"], "has no maps/phase_<k>.npz (not an RND run"),

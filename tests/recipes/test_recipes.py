@@ -67,6 +67,10 @@ def test_each_recipe_runs_a_tiny_budget(tmp_path, task):
         assert corr.returncode == 0, corr.stderr[-2000:]
         rows = corr.stdout.splitlines()[2:]  # run line, header, then one row per level above 0
         assert [r.split()[:2] for r in rows] == [[str(i), "3"] for i in range(1, len(rows) + 1)] and rows, corr.stdout
+        wp = run("diagnose.py", str(tmp_path / "run"), "--waypoints", "0", "2", "--trials", "1")
+        assert wp.returncode == 0, wp.stderr[-2000:]
+        rows = wp.stdout.splitlines()[3:]  # run line, two header lines, then one row per S
+        assert [r.split()[0] for r in rows] == ["0", "2"] and 0 <= float(rows[1].split()[1]) <= 1, wp.stdout
         bad = run("diagnose.py", str(tmp_path / "run"), "--path-distances", "-1")
         assert bad.returncode == 2 and "--path-distances must be finite numbers >= 0" in bad.stderr
 
