@@ -570,27 +570,30 @@ def corridor_subgoals(agent: Hierarchy, index: int, layout: layouts.Layout, dist
 
 
 def waypoint_reach(collector, layout: layouts.Layout, spacings: Sequence[float], *, episodes: int = 2,
-                   cell: float = 0.5, margin: float = 1.0) -> list[dict[str, float]]:
-    """Can the levels below the top follow a maze's corridor when the top level's subgoals are reachable?
+                   level: int | None = None, cell: float = 0.5, margin: float = 1.0) -> list[dict[str, float]]:
+    """Can the levels below ``level`` (default: the top) follow a maze's corridor when their goals are reachable?
 
     Greedy test episodes of ``collector`` (a point-mass hierarchy, state ``(x, y, ...)``) on
-    the task's own goal, in which the top level's actor is replaced by a waypoint oracle: at
-    each top-level attempt it proposes, at rest, the cell centre ``S`` m further along the
+    the task's own goal, in which level ``level``'s actor (>= 1) is replaced by a waypoint
+    oracle: at each of its attempts it proposes, at rest, the cell centre ``S`` m further along the
     shortest path from the state to the goal over the cells at least ``margin`` m from every
     wall (4-connected, descending the goal's path-distance field: the corridor's middle, not
-    its inner corners; the goal itself once it is nearer). ``S = 0`` keeps the hierarchy's
-    own top level, measured the same way. A hierarchy whose lower levels route around the
+    its inner corners; the goal itself once it is nearer), whatever goal the levels above
+    give it. ``S = 0`` keeps the level's own actor, measured the same way. A hierarchy whose lower levels route around the
     walls reaches the goal with some ``S``; if it does with the oracle and not with ``S = 0``,
     the top level's choice of subgoals is what fails.
 
     Returns per spacing ``S``: ``episodes``, ``success`` (share), ``furthest`` (median over the
     episodes of the farthest path distance from the start region's centre reached, m),
-    ``attempts`` (mean top-level attempts per episode), ``progress`` (median path distance
+    ``attempts`` (mean attempts of ``level`` per episode), ``progress`` (median path distance
     gained per attempt, m) and ``actions`` (median primitive actions per attempt).
     """
     if episodes < 1 or any(not (0 <= s < float("inf")) for s in spacings):
         raise ValueError(f"waypoint_reach: need episodes >= 1 and finite spacings >= 0, got {episodes} and {list(spacings)}")
     agent = collector.agent
+    level = agent.num_levels - 1 if level is None else level
+    if not 1 <= level < agent.num_levels:
+        raise ValueError(f"waypoint_reach: level must be in [1, {agent.num_levels - 1}] (a subgoal level), got {level}")
     centres, along = layouts.corridor_cells(layout, cell=cell)
     grid = layouts.occupancy_grid(layout, cell=cell, margin=margin)
     inner = np.array([grid.center(iy, ix) for iy, ix in zip(*np.nonzero(grid.free))]).reshape(-1, 2)
@@ -627,15 +630,15 @@ def waypoint_reach(collector, layout: layouts.Layout, spacings: Sequence[float],
         for spacing in spacings:
             calls, positions, summary = [], [], []
             actors, explorer = agent.numpy_actors()
-            own = actors[-1]
+            own = actors[level]
 
-            def top(observation, goal, own=own, spacing=spacing):
+            def oracle(observation, goal, own=own, spacing=spacing):
                 calls.append((collector._steps, float(path(observation[None, :2])[0])))
                 if spacing == 0:
                     return own(observation, goal)
-                return at_rest(waypoint(observation[:2], np.asarray(goal[:2], dtype=np.float64), spacing))
+                return at_rest(waypoint(observation[:2], collector._end_goal[:2], spacing))  # the episode's goal
 
-            collector.set_actors((actors[:-1] + [top], explorer))
+            collector.set_actors((actors[:level] + [oracle] + actors[level + 1:], explorer))
             collector.on_step = lambda c: positions.append(c._trace[c._steps, :2].copy())
             for _ in range(episodes):
                 calls.clear()

@@ -61,6 +61,8 @@ if __name__ == "__main__":
     p.add_argument("--waypoints", type=float, nargs="+", default=[], metavar="S",
                    help="point walker in a maze: --trials greedy episodes per S with the top level's subgoals "
                         "S m apart along the shortest path to the goal (0: its own); then stop")
+    p.add_argument("--waypoint-level", type=int, default=None, metavar="L",
+                   help="--waypoints: the level (>= 1) whose subgoals the waypoints replace (default: the top)")
     p.add_argument("--rnd-maps", action="store_true",
                    help="per RND phase: the new region against the states visited before it (from maps/), then stop")
     p.add_argument("--attempts", type=int, default=0, metavar="N",
@@ -117,10 +119,13 @@ if __name__ == "__main__":
     if args.waypoints:
         if agent.levels[0].action_dim != 2 or agent.num_levels < 2:
             p.error("--waypoints: needs a point-walker hierarchy (states (x, y, vx, vy), 2 or more levels)")
-        print(f"greedy episodes on the task's goal, the top level's subgoals S m apart along the shortest path "
+        level = agent.num_levels - 1 if args.waypoint_level is None else args.waypoint_level
+        if not 1 <= level < agent.num_levels:
+            p.error(f"--waypoint-level must be in [1, {agent.num_levels - 1}] (a subgoal level), got {level}")
+        print(f"greedy episodes on the task's goal, level {level}'s subgoals S m apart along the shortest path "
               f"(S = 0: its own), {args.trials} per S:")
-        print("    S (m)  success  furthest along (m)  top attempts  progress per attempt (m)  actions per attempt")
-        for r in waypoint_reach(trainer.collector, layout, args.waypoints, episodes=args.trials):
+        print("    S (m)  success  furthest along (m)      attempts  progress per attempt (m)  actions per attempt")
+        for r in waypoint_reach(trainer.collector, layout, args.waypoints, episodes=args.trials, level=level):
             print(f"  {r['spacing']:7g}  {r['success']:7.2f}  {r['furthest']:18.1f}  {r['attempts']:12.1f}  "
                   f"{r['progress']:24.1f}  {r['actions']:19.0f}")
         raise SystemExit(0)

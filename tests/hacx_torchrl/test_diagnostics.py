@@ -370,3 +370,12 @@ def test_waypoint_reach_separates_the_top_levels_subgoals_from_the_levels_below(
     assert 2.0 <= row["progress"] <= 6.5 and row["attempts"] >= goal_along / 6.5
     with pytest.raises(ValueError, match="spacings >= 0"):
         waypoint_reach(col, layout, [-1.0])
+    with pytest.raises(ValueError, match="level must be in"):
+        waypoint_reach(col, layout, [1.0], level=0)
+    # a 3-level agent with the oracle at level 1: the top level's own subgoal (the state) is met at
+    # once and its attempts end; level 1's waypoints still take the point through the spiral
+    three = Hierarchy(preset("hac", levels=3, horizon=5), env.hierarchy_spec)
+    monkeypatch.setattr(three, "numpy_actors", lambda: ([seek, own, own], None))
+    col3 = HierarchicalCollector(env, three, frames_per_batch=1, max_frames_per_traj=1500)
+    [row] = waypoint_reach(col3, layout, [6.0], episodes=1, level=1)
+    assert row["success"] == 1.0 and row["furthest"] >= goal_along - 1.0

@@ -165,6 +165,7 @@ INSPECT_CASES = [
     (["diagnose.py", "{run}", "--far", "inf"], "--far must be a finite number > 0"),
     (["diagnose.py", "{run}", "--corridor-distances", "0"], "--corridor-distances must be finite numbers > 0"),
     (["diagnose.py", "{run}", "--waypoints", "-1"], "--waypoints must be finite numbers >= 0"),
+    (["diagnose.py", "{run}", "--waypoints", "1", "--waypoint-level", "0"], "--waypoint-level must be in [1, 1]"),
     (["diagnose.py", "{run}", "--heading-radii", "-1"], "--heading-radii must be finite numbers >= 0"),
     (["diagnose.py", "{run}", "--direction-radii", "0"], "--direction-radii must be finite numbers > 0"),
     (["diagnose.py", "{run}", "--rnd-maps"], "has no maps/phase_<k>.npz (not an RND run"),
