@@ -527,13 +527,10 @@ def corridor_subgoals(agent: Hierarchy, index: int, layout: layouts.Layout, dist
     centres, along = layouts.corridor_cells(layout, cell=cell)
 
     def rest(xy: np.ndarray) -> np.ndarray:
-        state = np.zeros((len(xy), level.obs_dim))
-        state[:, :2] = xy
-        return state
+        return _at_rest(xy, level.obs_dim)
 
     def progress(xy: np.ndarray, from_along: np.ndarray) -> np.ndarray:
-        nearest = np.linalg.norm(centres[None] - xy[:, None], axis=-1).argmin(1)
-        return along[nearest] - from_along
+        return _path_along(centres, along, xy) - from_along
 
     candidates = project_sub(rest(centres))  # every corridor cell as a subgoal, at rest
     low, high = level.action_low.numpy().astype(np.float64), level.action_high.numpy().astype(np.float64)
@@ -569,19 +566,32 @@ def corridor_subgoals(agent: Hierarchy, index: int, layout: layouts.Layout, dist
     return out
 
 
+def _at_rest(xy: np.ndarray, state_dim: int) -> np.ndarray:
+    """Point-mass states ``(x, y, 0, ...)`` at rest at the points ``xy`` (``[n, 2]``)."""
+    state = np.zeros((len(xy), state_dim))
+    state[:, :2] = xy
+    return state
+
+
+def _path_along(centres: np.ndarray, along: np.ndarray, xy: np.ndarray) -> np.ndarray:
+    """Path distance (:func:`~hacx_envs.layouts.corridor_cells`) of each point's nearest corridor cell."""
+    return np.concatenate([along[np.linalg.norm(centres[None] - part[:, None], axis=-1).argmin(1)]
+                           for part in np.array_split(xy, max(1, len(xy) // 256))])  # <= ~256 x cells at once
+
+
 def waypoint_reach(collector, layout: layouts.Layout, spacings: Sequence[float], *, episodes: int = 2,
                    level: int | None = None, cell: float = 0.5, margin: float = 1.0) -> list[dict[str, float]]:
     """Can the levels below ``level`` (default: the top) follow a maze's corridor when their goals are reachable?
 
     Greedy test episodes of ``collector`` (a point-mass hierarchy, state ``(x, y, ...)``) on
     the task's own goal, in which level ``level``'s actor (>= 1) is replaced by a waypoint
-    oracle: at each of its attempts it proposes, at rest, the cell centre ``S`` m further along the
-    shortest path from the state to the goal over the cells at least ``margin`` m from every
-    wall (4-connected, descending the goal's path-distance field: the corridor's middle, not
-    its inner corners; the goal itself once it is nearer), whatever goal the levels above
-    give it. ``S = 0`` keeps the level's own actor, measured the same way. A hierarchy whose lower levels route around the
-    walls reaches the goal with some ``S``; if it does with the oracle and not with ``S = 0``,
-    the top level's choice of subgoals is what fails.
+    oracle: at each of its attempts it proposes, at rest, the cell centre ``S`` m further
+    along the shortest path from the state to the goal over the cells at least ``margin`` m
+    from every wall (4-connected, descending the goal's path-distance field: the corridor's
+    middle, not its inner corners; the goal itself once it is nearer), whatever goal the
+    levels above give it. ``S = 0`` keeps the level's own actor, measured the same way. If
+    the levels below reach far with the oracle and not with ``S = 0``, the level's choice of
+    subgoals is what fails.
 
     Returns per spacing ``S``: ``episodes``, ``success`` (share), ``furthest`` (median over the
     episodes of the farthest path distance from the start region's centre reached, m),
@@ -600,9 +610,8 @@ def waypoint_reach(collector, layout: layouts.Layout, spacings: Sequence[float],
     project_sub, state_dim = agent.task_spec.project_subgoal, agent.task_spec.state_dim
     to_goal: dict[tuple, np.ndarray] = {}  # the goal's path-distance field, per goal cell
 
-    def path(xy: np.ndarray) -> np.ndarray:  # path distance from the start of each point's nearest corridor cell
-        return np.concatenate([along[np.linalg.norm(centres[None] - part[:, None], axis=-1).argmin(1)]
-                               for part in np.array_split(xy, max(1, len(xy) // 256))])
+    def path(xy: np.ndarray) -> np.ndarray:
+        return _path_along(centres, along, xy)
 
     def waypoint(xy: np.ndarray, goal_xy: np.ndarray, spacing: float) -> np.ndarray:
         key = grid.index(goal_xy)
@@ -621,9 +630,7 @@ def waypoint_reach(collector, layout: layouts.Layout, spacings: Sequence[float],
         return goal_xy if dist[here] == 0 else grid.center(*here)
 
     def at_rest(xy: np.ndarray) -> np.ndarray:
-        state = np.zeros(state_dim)
-        state[:2] = xy
-        return project_sub(state[None])[0]
+        return project_sub(_at_rest(xy[None], state_dim))[0]
 
     out, hook = [], collector.on_step
     try:

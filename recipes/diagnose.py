@@ -10,10 +10,11 @@ how far along the maze the greedy hierarchy reaches goals the run visited. For a
 first prints the visited frontier (how far along the corridor the run's visits go).
 ``--corridor-distances`` prints, per level above 0, whether its greedy subgoals and its critic's
 best ones follow a maze's corridor towards goals D m further along it (``diagnostics.corridor_subgoals``)
-and stops. ``--waypoints S...`` runs greedy episodes on the task's goal with the top level replaced by
-waypoints S m apart along the shortest path (S = 0: its own subgoals): can the levels below cross the
-maze when the top level's subgoals are reachable? (``diagnostics.waypoint_reach``), and stops. ``--rnd-maps`` prints, per RND phase, how the "new" region sits against the states visited
-before the phase (``diagnostics.novelty_coverage``) and stops.
+and stops. ``--waypoints S...`` runs greedy episodes on the task's goal with the top level's (or
+``--waypoint-level``'s) subgoals replaced by waypoints S m apart along the shortest path (S = 0: its
+own): can the levels below cross the maze when their goals are reachable?
+(``diagnostics.waypoint_reach``), and stops. ``--rnd-maps`` prints, per RND phase, how the "new"
+region sits against the states visited before the phase (``diagnostics.novelty_coverage``) and stops.
 
 Example:
     python recipes/diagnose.py runs/results/ant_four_rooms/hac/seed_0 --distances 1 2 3
