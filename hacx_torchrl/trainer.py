@@ -338,9 +338,11 @@ class Trainer:
         bar.close()
         return self.logger.read()
 
-    def _done(self) -> bool:
+    def _done(self, episodes: int = 0, steps: int = 0) -> bool:
+        """Is the budget spent (after ``episodes`` more training episodes of ``steps`` actions in all)?"""
         cfg = self.config
-        return self.episode >= cfg.episodes or (cfg.max_steps is not None and self.total_steps >= cfg.max_steps)
+        return self.episode + episodes >= cfg.episodes or (
+            cfg.max_steps is not None and self.total_steps + steps >= cfg.max_steps)
 
     def _train_episode(self, ahead: CollectorProcess | None, bar: tqdm) -> None:
         """One training episode: collect (or take the one collected ahead), store, learn, log."""
@@ -350,8 +352,8 @@ class Trainer:
             batch = self.collector.rollout()  # one whole training episode
         else:
             batch = ahead.result()
-            if self.episode + 1 < cfg.episodes:  # the next one, with the actors before this one's updates
-                ahead.request(self.agent)
+            if not self._done(1, int(batch["episodes", "steps"].sum())):  # the next one, with the actors before
+                ahead.request(self.agent)  # this one's updates
         self.store(batch)
         t1 = time.perf_counter()
         metrics = self.learn()

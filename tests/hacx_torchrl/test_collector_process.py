@@ -81,12 +81,13 @@ def test_close_stops_the_process_also_mid_episode():
     assert not proc._proc.is_alive()
 
 
-def _trainer(run_dir, collect, episodes=5):
+def _trainer(run_dir, collect, episodes=5, max_steps=None):
     torch.manual_seed(0)
     env = GoalEnv(hacx_envs.load("point", "reacher", task_kwargs={"random": 0}))
     agent = Hierarchy(preset("hacx", levels=2, horizon=5), env.hierarchy_spec)
     cfg = TrainerConfig(episodes=episodes, pretrain_episodes=0, updates=2, batch_size=16, min_buffer=1, eval_every=2,
-                        test_episodes=1, checkpoint_every=0, progress=False, seed=0, collect=collect)
+                        test_episodes=1, checkpoint_every=0, progress=False, seed=0, collect=collect,
+                        max_steps=max_steps)
     return Trainer(env, agent, cfg, run_dir=str(run_dir))
 
 
@@ -134,6 +135,12 @@ def test_collect_ahead_acts_with_the_actors_from_before_the_last_episodes_update
     assert requests[1] == requests[0] and requests[2:] == learned[:3]
     kinds = [kind for kind, _ in events]
     assert kinds.index("request", 1) < kinds.index("learned")  # episode 1 was requested before episode 0's updates
+    # a step budget that ends the run after episode 1: no episode is requested beyond it
+    events.clear()
+    steps = t.logger.read().query("kind == 'train'")["steps"].tolist()
+    short = _trainer(tmp_path / "steps", "ahead", episodes=100, max_steps=steps[0] + 1)
+    short.train()
+    assert [kind for kind, _ in events].count("request") == 2 and short.episode == 2
 
 
 def test_collect_ahead_trains_through_the_process(tmp_path):
