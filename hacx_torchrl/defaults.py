@@ -71,6 +71,11 @@ PRETRAIN_EPISODES = 30  # HAC's four rooms: 30 pre-training episodes
 UPDATES = 40  # HAC: updates per level per episode
 BATCH_SIZE = 1024  # HAC
 LR = 1e-3  # HAC: Adam, actors and critics
+# HER's action penalty on level 0's actor (weight of mean(normalised action ** 2) in its loss).
+# HAC has none (0); HER's code uses 1.0. Measured on ant four rooms (docs/results.md, "Why
+# level 0 stalls"): without it the level-0 actor is at its bounds after the first episode's
+# updates and stays there on some seeds (the ant never walks).
+ACTION_L2 = 0.0
 MIN_BUFFER = 250  # HAC: a level learns once its buffer holds more
 EVAL_EVERY = 100  # HAC: training episodes between tests
 TEST_EPISODES = 50  # the paper (HAC: 100)

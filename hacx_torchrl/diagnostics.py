@@ -27,7 +27,8 @@ from hacx_torchrl.transition import TransitionType
 __all__ = ["level_goal_space", "hindsight_goal_stats", "actor_saturation", "q_action_spread", "greedy_reach",
            "walking_speed", "path_reach", "visited_frontier", "subgoal_distance",
            "subgoal_walls", "critic_saturation", "novelty_coverage", "heading_by_position", "direction_reach",
-           "attempt_novelty", "corridor_subgoals", "waypoint_reach"]
+           "attempt_novelty", "corridor_subgoals", "waypoint_reach", "explore_rows",
+           "explore_subgoals"]
 
 
 def _check_index(agent: Hierarchy, index: int) -> None:
@@ -443,6 +444,36 @@ def attempt_novelty(collector, is_new: Callable[[torch.Tensor], torch.Tensor], *
     return out
 
 
+def explore_rows(rows: TensorDictBase, is_new: Callable[[torch.Tensor], torch.Tensor], layout: layouts.Layout, *,
+                 stored_key=("next", "exploration_reward"), bin: float = 20.0, cell: float = 0.5,
+                 ) -> list[dict[str, float]]:
+    """Where pi_e's rows end along a maze's corridor, and how many of them pay pi_e's reward.
+
+    ``rows``: pi_e's replay rows (``Trainer.explore_buffer``'s storage; a point-mass state
+    ``(x, y, ...)``). Each row's next state is placed at the path distance of its nearest
+    corridor cell (:func:`~hacx_envs.layouts.corridor_cells`) and binned every ``bin`` m.
+    Returns one dict per non-empty bin: ``start`` (m), ``rows``, ``current_new`` (share whose
+    next state ``is_new`` judges new now: the reward of ``explore_reward="current"``) and
+    ``stored_new`` (share whose ``stored_key`` reward is 0: ``"stored"``'s, judged when the row
+    was stored; NaN without the key). Hindsight-action rows only (a penalty row's reward is -H
+    under either rule).
+    """
+    if not bin > 0:
+        raise ValueError(f"explore_rows: bin must be > 0, got {bin}")
+    rows = rows[rows.get("transition_type") == int(TransitionType.HINDSIGHT_ACTION)]
+    nxt = rows.get(("next", "observation"))[:, :2]
+    cur = is_new(nxt).reshape(-1).cpu().numpy().astype(bool)
+    stored = (rows.get(stored_key).reshape(-1).cpu().numpy() == 0) if stored_key in rows.keys(True, True) else None
+    centres, along = layouts.corridor_cells(layout, cell=cell)
+    d = _path_along(centres, along, nxt.cpu().numpy().astype(np.float64))
+    out = []
+    for k in np.unique(np.floor(d / bin)).astype(int):
+        m = np.floor(d / bin) == k
+        out.append({"start": float(k * bin), "rows": int(m.sum()), "current_new": float(cur[m].mean()),
+                    "stored_new": float("nan") if stored is None else float(stored[m].mean())})
+    return out
+
+
 def visited_frontier(layout: layouts.Layout, visited: Callable[[np.ndarray], np.ndarray], *, cell: float = 0.5,
                      quantile: float = 0.95) -> dict[str, float]:
     """How far along a maze a run's visits go: path distances (m, along the corridor from the
@@ -563,6 +594,46 @@ def corridor_subgoals(agent: Hierarchy, index: int, layout: layouts.Layout, dist
                    best_progress=float(np.median(progress(np.array(best), s_along))),
                    q_best=float(np.mean(q_best)), q_greedy=float(q_greedy.mean()))
         out.append(row)
+    return out
+
+
+@torch.no_grad()
+def explore_subgoals(agent: Hierarchy, layout: layouts.Layout, *, step: float = 10.0, cell: float = 0.5,
+                     ) -> list[dict[str, float]]:
+    """pi_e's subgoals and its critic along a maze's corridor (HACx; a point-mass hierarchy).
+
+    From states at rest on the corridor every ``step`` m of path from the start region's
+    centre: ``along`` (m), ``progress`` of pi_e's greedy subgoal (path distance of its nearest
+    corridor cell minus the state's, m), ``inside`` (1.0 if that subgoal is inside a wall),
+    ``q_greedy`` (pi_e's critic there), and among the corridor cells inside the top level's
+    action box: ``best_progress`` and ``q_best`` (the critic's best cell) and ``q_median``. pi_e's
+    critic counts top-level attempts to a "new" state (0: the next one; -H: none within H),
+    so ``q_best`` near 0 from states 100+ m of corridor short of the new region is optimism.
+    """
+    top = agent.levels[-1]
+    if not top.has_explorer:
+        raise ValueError("explore_subgoals: the top level has no exploration head pi_e (methods hacx and rnd)")
+    if not step > 0:
+        raise ValueError(f"explore_subgoals: step must be > 0, got {step}")
+    centres, along = layouts.corridor_cells(layout, cell=cell)
+    at = [int(np.abs(along - d).argmin()) for d in np.arange(0.0, along.max() + 1e-9, step)]
+    state = _at_rest(centres[at], top.obs_dim)
+    candidates = agent.task_spec.project_subgoal(_at_rest(centres, top.obs_dim))
+    low, high = top.action_low.numpy().astype(np.float64), top.action_high.numpy().astype(np.float64)
+    actor, critic = top.explore_actor.module, top.explore_critic.module
+    f32 = lambda x: torch.as_tensor(x, dtype=torch.float32)  # noqa: E731
+    greedy = actor(f32(state)).numpy().astype(np.float64)
+    q_greedy = critic(f32(state), f32(greedy)).numpy()[:, 0]
+    progress = _path_along(centres, along, greedy[:, :2]) - along[at]
+    inside = ~layout.is_free(greedy[:, :2])
+    out = []
+    for k, (i, s) in enumerate(zip(at, state)):
+        lo, hi = action_box(s, low, high, top.action_range)
+        ok = np.flatnonzero(np.all((candidates >= lo - 1e-9) & (candidates <= hi + 1e-9), axis=1))
+        q = critic(f32(s).expand(len(ok), -1), f32(candidates[ok])).numpy()[:, 0]
+        out.append({"along": float(along[i]), "progress": float(progress[k]), "inside": float(inside[k]),
+                    "q_greedy": float(q_greedy[k]), "best_progress": float(along[ok[q.argmax()]] - along[i]),
+                    "q_best": float(q.max()), "q_median": float(np.median(q))})
     return out
 
 

@@ -5,6 +5,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import torch
+from tensordict import TensorDictBase
 from tensordict.nn import TensorDictModule
 from tensordict.utils import NestedKey
 from torchrl.objectives import DDPGLoss, ValueEstimators
@@ -46,6 +47,13 @@ class HACLoss(DDPGLoss):
         gamma: discount (HAC: 0.98).
         clip_target: clip the TD target (HAC: True, CHAC: False).
         loss_function: ``"l2"`` (HAC: MSE), ``"l1"`` or ``"smooth_l1"``.
+        action_l2: weight of HER's action penalty added to the actor's loss,
+            ``action_l2 * mean(((a - centre) / half_range) ** 2)`` over the batch and the action's
+            dimensions (HAC: 0, none; HER's code: 1.0). It keeps a tanh actor off its bounds where
+            the critic's gradient is weak: without it, a level-0 actor can saturate within its first
+            updates and never recover (its gradient through the tanh vanishes).
+        action_bounds: ``(low, high)`` of the action, for the centre and half range of the
+            penalty (default: centre 0, half range 1).
 
     Examples:
         >>> import torch
@@ -88,9 +96,13 @@ class HACLoss(DDPGLoss):
         gamma: float = 0.98,
         clip_target: bool = True,
         loss_function: str = "l2",
+        action_l2: float = 0.0,
+        action_bounds: tuple | None = None,
     ) -> None:
         if q_bound <= 0:
             raise ValueError(f"HACLoss: q_bound must be > 0, got {q_bound}")
+        if not action_l2 >= 0:
+            raise ValueError(f"HACLoss: action_l2 must be >= 0, got {action_l2}")
         if not 0 <= gamma <= 1:
             raise ValueError(f"HACLoss: gamma must be in [0, 1], got {gamma}")
         self.q_bound, self.clip_target = float(q_bound), bool(clip_target)
@@ -102,6 +114,24 @@ class HACLoss(DDPGLoss):
             delay_value=False,
         )
         self.make_value_estimator(ValueEstimators.TD0, gamma=gamma)
+        self.action_l2 = float(action_l2)
+        low, high = (-1.0, 1.0) if action_bounds is None else action_bounds
+        low, high = torch.as_tensor(low, dtype=torch.float32), torch.as_tensor(high, dtype=torch.float32)
+        self.register_buffer("action_centre", (high + low) / 2)
+        self.register_buffer("action_half_range", (high - low) / 2)
+
+    def action_penalty(self, action: torch.Tensor) -> torch.Tensor:
+        """HER's action penalty of a batch of actions: ``mean(((a - centre) / half_range) ** 2)``."""
+        return ((action - self.action_centre) / self.action_half_range).pow(2).mean()
+
+    def loss_actor(self, tensordict: TensorDictBase) -> tuple[torch.Tensor, dict]:
+        loss, metadata = super().loss_actor(tensordict)
+        if self.action_l2:  # the actor's action again, with gradients (DDPGLoss does not return it)
+            td = tensordict.select(*self.actor_in_keys, strict=False).detach()
+            with self.actor_network_params.to_module(self.actor_network):
+                action = self.actor_network(td).get(self.actor_network.out_keys[0])
+            loss = loss + self.action_l2 * self.action_penalty(action)
+        return loss, metadata
 
     def make_value_estimator(self, value_type: ValueEstimators | None = None, **hyperparams) -> HACLoss:
         if value_type not in (None, ValueEstimators.TD0):

@@ -44,6 +44,9 @@ class TrainerConfig:
         updates: gradient updates per level after each training episode (HAC: 40).
         batch_size: transitions per update, ``min(buffer size, batch_size)`` (HAC: 1024).
         lr: Adam learning rate of actors and critics (HAC: 1e-3).
+        action_l2: weight of HER's action penalty on level 0's actor (primitive actions),
+            ``action_l2 * mean(((a - centre) / half_range) ** 2)`` added to its loss
+            (:class:`~hacx_torchrl.HACLoss`); HAC: 0 (none), HER's code: 1.0.
         min_buffer: a level learns only once its buffer holds more than this (HAC: 250).
         eval_every: training episodes between evaluations (HAC: 100).
         test_episodes: greedy test episodes per evaluation (the paper: 50; HAC: 100).
@@ -81,6 +84,7 @@ class TrainerConfig:
     updates: int = D.UPDATES
     batch_size: int = D.BATCH_SIZE
     lr: float = D.LR
+    action_l2: float = D.ACTION_L2
     min_buffer: int = D.MIN_BUFFER
     eval_every: int = D.EVAL_EVERY
     test_episodes: int = D.TEST_EPISODES
@@ -115,6 +119,8 @@ class TrainerConfig:
             v = getattr(self, name)
             if not _is_real(v) or not math.isfinite(v) or v <= 0:
                 bad(name, "a finite number > 0")
+        if not _is_real(self.action_l2) or not math.isfinite(self.action_l2) or self.action_l2 < 0:
+            bad("action_l2", "a finite number >= 0")
         if self.explore_reward not in D.EXPLORE_REWARDS:
             bad("explore_reward", " or ".join(map(repr, D.EXPLORE_REWARDS)))
         if self.collect not in D.COLLECTS:
@@ -161,8 +167,10 @@ class _Learner:
       weight gradients, which the reference path detaches anyway).
     """
 
-    def __init__(self, actor, critic, *, q_bound: float, gamma: float, lr: float, clip_target: bool) -> None:
-        self.loss = HACLoss(actor, critic, q_bound=q_bound, gamma=gamma, clip_target=clip_target)
+    def __init__(self, actor, critic, *, q_bound: float, gamma: float, lr: float, clip_target: bool,
+                 action_l2: float = 0.0, action_bounds: tuple | None = None) -> None:
+        self.loss = HACLoss(actor, critic, q_bound=q_bound, gamma=gamma, clip_target=clip_target,
+                            action_l2=action_l2, action_bounds=action_bounds)
         self.actor_opt = torch.optim.Adam(actor.parameters(), lr=lr)
         self.critic_opt = torch.optim.Adam(critic.parameters(), lr=lr)
         self._actor, self._critic = actor.module, critic.module
@@ -206,7 +214,10 @@ class _Learner:
         pred = self._critic(*[b[k] for k in self.critic_keys]).squeeze(-1)
         loss_value = distance_loss(pred, target.squeeze(-1), loss_function=self.loss.loss_function).mean()
         self._step(self.critic_opt, self._critic_params, loss_value)
-        loss_actor = -self._critic(*inputs, self._actor(*inputs)).mean()
+        action = self._actor(*inputs)
+        loss_actor = -self._critic(*inputs, action).mean()
+        if self.loss.action_l2:
+            loss_actor = loss_actor + self.loss.action_l2 * self.loss.action_penalty(action)
         self._step(self.actor_opt, self._actor_params, loss_actor)
         return torch.stack([loss_value.detach(), loss_actor.detach(), pred.detach().mean()])
 
@@ -283,8 +294,10 @@ class Trainer:
         )
         clip = not any(hc.curious)  # CHAC's code does not clip the target
         self.learners = [
-            _Learner(lvl.actor, lvl.critic, q_bound=lvl.q_bound, gamma=hc.gamma, lr=config.lr, clip_target=clip)
-            for lvl in hierarchy.levels
+            _Learner(lvl.actor, lvl.critic, q_bound=lvl.q_bound, gamma=hc.gamma, lr=config.lr, clip_target=clip,
+                     action_l2=config.action_l2 if i == 0 else 0.0,  # primitive actions only (HER's penalty)
+                     action_bounds=(lvl.action_low, lvl.action_high))
+            for i, lvl in enumerate(hierarchy.levels)
         ]
         top = hierarchy.levels[-1]
         self.explorer = None

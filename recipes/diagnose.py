@@ -13,7 +13,9 @@ best ones follow a maze's corridor towards goals D m further along it (``diagnos
 and stops. ``--waypoints S...`` runs greedy episodes on the task's goal with the top level's (or
 ``--waypoint-level``'s) subgoals replaced by waypoints S m apart along the shortest path (S = 0: its
 own): can the levels below cross the maze when their goals are reachable?
-(``diagnostics.waypoint_reach``), and stops. ``--rnd-maps`` prints, per RND phase, how the "new"
+(``diagnostics.waypoint_reach``), and stops. ``--explore`` (HACx in a maze) prints where pi_e's replay rows end
+along the corridor and what share counts as new now and counted when stored (``diagnostics.explore_rows``), then
+pi_e's subgoals and critic along the corridor (``diagnostics.explore_subgoals``), and stops. ``--rnd-maps`` prints, per RND phase, how the "new"
 region sits against the states visited before the phase (``diagnostics.novelty_coverage``) and stops.
 
 Example:
@@ -22,6 +24,7 @@ Example:
     python recipes/diagnose.py runs/results/slow_point_open_field/hacx/seed_0 --rnd-maps
     python recipes/diagnose.py runs/results/slow_point_spiral_maze/hacx/seed_0 --corridor-distances 20 80 250
     python recipes/diagnose.py runs/results/slow_point_spiral_maze/hacx/seed_0 --waypoints 0 5 10 20 --trials 2
+    python recipes/diagnose.py runs/results/slow_point_spiral_maze/hacx/seed_0 --explore
 """
 
 import argparse
@@ -34,7 +37,7 @@ import numpy as np
 import torch
 
 from hacx_torchrl.diagnostics import (actor_saturation, attempt_novelty, corridor_subgoals, critic_saturation,
-                                      direction_reach, greedy_reach,
+                                      direction_reach, explore_rows, explore_subgoals, greedy_reach,
                                       heading_by_position,
                                       hindsight_goal_stats, path_reach,
                                       novelty_coverage, q_action_spread, subgoal_distance,
@@ -69,6 +72,9 @@ if __name__ == "__main__":
     p.add_argument("--attempts", type=int, default=0, metavar="N",
                    help="HACx/rnd: N training episodes (nothing learned): do the top level's attempts end in, or pass "
                         "through, states the run's current RND calls new? then stop")
+    p.add_argument("--explore", action="store_true",
+                   help="HACx in a maze (point walker): where pi_e's rows end along the corridor and how many count as "
+                        "new now and when stored, then pi_e's subgoals and critic every 10 m of corridor; then stop")
     p.add_argument("--far", type=float, default=10.0, help="--rnd-maps: distance (m) beyond which a cell counts as far from the visits (default: 10)")
     args = p.parse_args()
     if args.samples < 1 or args.trials < 1 or args.goals < 1:
@@ -96,7 +102,8 @@ if __name__ == "__main__":
     agent = trainer.agent
     layout = getattr(getattr(trainer.env.base_env, "task", None), "layout", None)
     for flag, given in (("--path-distances", args.path_distances), ("--frontier-only", args.frontier_only),
-                        ("--corridor-distances", args.corridor_distances), ("--waypoints", args.waypoints)):
+                        ("--corridor-distances", args.corridor_distances), ("--waypoints", args.waypoints),
+                        ("--explore", args.explore)):
         if given and layout is None:
             p.error(f"{flag}: the run's task has no layout (a hacx_envs navigation task)")
     print(f"{args.run}: episode {trainer.episode}")
@@ -129,6 +136,25 @@ if __name__ == "__main__":
         for r in waypoint_reach(trainer.collector, layout, args.waypoints, episodes=args.trials, level=level):
             print(f"  {r['spacing']:7g}  {r['success']:7.2f}  {r['furthest']:18.1f}  {r['attempts']:12.1f}  "
                   f"{r['progress']:24.1f}  {r['actions']:19.0f}")
+        raise SystemExit(0)
+    if args.explore:
+        if trainer.rnd is None or agent.levels[0].action_dim != 2 or agent.num_levels < 2:
+            p.error("--explore: needs a HACx point-walker hierarchy (an RND curriculum, states (x, y, vx, vy))")
+        if len(layout.walls) <= 4:  # the arena's cage only: no corridor to read pi_e along
+            p.error("--explore: the run's arena has no walls inside it; it reads pi_e along a maze's corridor")
+        n = len(trainer.explore_buffer)
+        print(f"pi_e's buffer ({n} rows): its hindsight-action rows by where they end, judged by the current RND "
+              f"(phase {trainer.rnd.phase}) and by the reward stored with them (nan: not stored):")
+        print("  along (m)    rows  new now  new when stored")
+        rows = trainer.explore_buffer.storage[:n] if n else None
+        for r in (explore_rows(rows, trainer.rnd.is_new, layout) if n else []):
+            print(f"  {r['start']:9g}  {r['rows']:6d}  {r['current_new']:7.3f}  {r['stored_new']:15.3f}")
+        print("pi_e from states at rest every 10 m of corridor (progress: path gained by the subgoal; Q: attempts "
+              "to a new state, negated):")
+        print("  along (m)  progress  in a wall  Q greedy  critic's best progress  Q best  Q median (box)")
+        for r in explore_subgoals(agent, layout):
+            print(f"  {r['along']:9.1f}  {r['progress']:+8.1f}  {r['inside']:9.0f}  {r['q_greedy']:8.2f}  "
+                  f"{r['best_progress']:+22.1f}  {r['q_best']:6.2f}  {r['q_median']:14.2f}")
         raise SystemExit(0)
     if args.attempts:
         if trainer.rnd is None:

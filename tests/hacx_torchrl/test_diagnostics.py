@@ -12,7 +12,7 @@ from hacx_envs import layouts
 from hacx_torchrl import GoalEnv, Hierarchy, HierarchyConfig, TransitionType, level_key, preset
 from hacx_torchrl import HierarchicalCollector
 from hacx_torchrl.diagnostics import (actor_saturation, attempt_novelty, critic_saturation, direction_reach, greedy_reach,
-                                      corridor_subgoals, heading_by_position,
+                                      corridor_subgoals, explore_rows, explore_subgoals, heading_by_position,
                                       hindsight_goal_stats, novelty_coverage,
                                       path_reach,
                                       q_action_spread, subgoal_distance, subgoal_walls, visited_frontier,
@@ -379,3 +379,49 @@ def test_waypoint_reach_separates_the_top_levels_subgoals_from_the_levels_below(
     col3 = HierarchicalCollector(env, three, frames_per_batch=1, max_frames_per_traj=1500)
     [row] = waypoint_reach(col3, layout, [6.0], episodes=1, level=1)
     assert row["success"] == 1.0 and row["furthest"] >= goal_along - 1.0
+
+
+def test_explore_rows_bins_pi_es_rows_by_corridor_distance_and_both_reward_rules():
+    from tensordict import TensorDict
+
+    layout = layouts.spiral_maze()
+    centres, along = layouts.corridor_cells(layout)
+    # five hindsight-action rows ending at corridor cells 5, 5, 25, 45 and 45 m along, one penalty row
+    picks = [int(np.abs(along - d).argmin()) for d in (5.0, 5.0, 25.0, 45.0, 45.0, 25.0)]
+    nxt = torch.zeros(6, 4)
+    nxt[:, :2] = torch.as_tensor(centres[picks], dtype=torch.float32)
+    pen = int(TransitionType.SUBGOAL_TEST)
+    rows = TensorDict({"transition_type": torch.tensor([HA, HA, HA, HA, HA, pen]),
+                       "next": {"observation": nxt,
+                                "exploration_reward": torch.tensor([[0.0], [-1.0], [-1.0], [0.0], [0.0], [0.0]])}}, [6])
+    out = explore_rows(rows, lambda x: (x == nxt[3, :2]).all(-1), layout, bin=20.0)  # now: only the 45 m cell is new
+    assert [r["start"] for r in out] == [0.0, 20.0, 40.0]
+    assert [r["rows"] for r in out] == [2, 1, 2]  # the penalty row does not count
+    assert [r["current_new"] for r in out] == [0.0, 0.0, 1.0]
+    assert [r["stored_new"] for r in out] == [0.5, 0.0, 1.0]
+    plain = rows.exclude(("next", "exploration_reward"))
+    assert all(np.isnan(r["stored_new"]) for r in explore_rows(plain, lambda x: x[:, 0] > 1e9, layout))
+    with pytest.raises(ValueError, match="bin"):
+        explore_rows(rows, lambda x: x[:, 0] > 0, layout, bin=0.0)
+
+
+def test_explore_subgoals_reads_pi_es_subgoals_and_critic_along_the_corridor(monkeypatch):
+    env = GoalEnv(hacx_envs.load("point", "spiral_maze", task_kwargs={"random": 0}))
+    layout = env.base_env.task.layout
+    centres, along = layouts.corridor_cells(layout)
+    agent = Hierarchy(preset("hacx", levels=2, horizon=5), env.hierarchy_spec)
+    top = agent.levels[1]
+    target = torch.as_tensor(centres[int(np.abs(along - 60.0).argmin())], dtype=torch.float32)
+    # pi_e proposes the corridor cell 60 m along from everywhere; its critic: -|a - that cell|
+    monkeypatch.setattr(top.explore_actor.module, "forward", lambda s: target.expand(len(s), 2).clone())
+    monkeypatch.setattr(top.explore_critic.module, "forward", lambda s, a: -(a[:, :2] - target).norm(dim=-1, keepdim=True))
+    rows = explore_subgoals(agent, layout, step=30.0)
+    assert [r["along"] for r in rows] == pytest.approx(list(along[[int(np.abs(along - d).argmin())
+                                                                   for d in np.arange(0.0, along.max() + 1e-9, 30.0)]]))
+    for r in rows:
+        assert r["progress"] == pytest.approx(60.0 - r["along"], abs=0.5) and r["inside"] == 0.0
+        assert r["q_greedy"] == pytest.approx(0.0, abs=1e-6) and r["q_best"] == pytest.approx(0.0, abs=1e-6)
+        assert r["best_progress"] == pytest.approx(r["progress"], abs=0.5) and r["q_median"] < -1.0
+    hac = Hierarchy(preset("hac", levels=2, horizon=5), env.hierarchy_spec)
+    with pytest.raises(ValueError, match="no exploration head"):
+        explore_subgoals(hac, layout)

@@ -92,11 +92,51 @@ def test_initial_q_and_bounds(level):
     assert (big <= 0).all() and (big >= -5).all()
 
 
+def test_action_l2_adds_hers_penalty_on_the_normalised_action():
+    # Bounds [-1, 3] x [0, 4]: centre (1, 2), half range (2, 2). The penalty is
+    # action_l2 * mean over rows and dimensions of ((a - centre) / half_range) ** 2.
+    torch.manual_seed(0)
+    lvl = Level(0, obs_dim=3, goal_dim=2, action_low=[-1, 0], action_high=[3, 4], horizon=5)
+    b = batch()
+    with torch.no_grad():
+        a = lvl.actor.module(b["observation"], b["goal"])
+    expected = 0.5 * (((a - torch.tensor([1.0, 2.0])) / 2.0) ** 2).mean()
+    plain, _ = HACLoss(lvl.actor, lvl.critic, q_bound=5).loss_actor(b)
+    loss = HACLoss(lvl.actor, lvl.critic, q_bound=5, action_l2=0.5, action_bounds=(lvl.action_low, lvl.action_high))
+    penalised, _ = loss.loss_actor(b)
+    torch.testing.assert_close(penalised - plain, expected)
+
+
+def test_action_l2_pulls_a_saturated_actor_back_where_the_critic_is_flat():
+    # A critic with no action gradient (zeroed last layer: Q = const) gives the actor
+    # nothing to follow; the penalty alone moves its actions towards the bounds' centre.
+    torch.manual_seed(0)
+    lvl = Level(0, obs_dim=3, goal_dim=2, action_low=[-1, -1], action_high=[1, 1], horizon=5)
+    with torch.no_grad():
+        lvl.actor.module.net[-1].bias.fill_(3.0)  # tanh(3) = 0.995: at the bound
+        lvl.critic.module.net[-1].weight.zero_()
+    b = batch(n=32)
+    loss = HACLoss(lvl.actor, lvl.critic, q_bound=5, action_l2=1.0)
+    opt = torch.optim.Adam(lvl.actor.parameters(), lr=1e-2)
+    before = lvl.actor.module(b["observation"], b["goal"]).abs().mean()
+    for _ in range(100):
+        opt.zero_grad()
+        loss.loss_actor(b)[0].backward()
+        opt.step()
+    after = lvl.actor.module(b["observation"], b["goal"]).abs().mean()
+    assert before > 0.99 and after < 0.5
+    opt.zero_grad()
+    HACLoss(lvl.actor, lvl.critic, q_bound=5).loss_actor(b)[0].backward()  # without it: no gradient at all
+    assert all(p.grad is None or p.grad.abs().max() == 0 for p in lvl.actor.parameters())
+
+
 def test_bad_input():
     lvl = Level(0, obs_dim=1, goal_dim=1, action_low=[-1], action_high=[1], horizon=2)
     with pytest.raises(ValueError, match="q_bound"):
         HACLoss(lvl.actor, lvl.critic, q_bound=0)
     with pytest.raises(ValueError, match="gamma"):
         HACLoss(lvl.actor, lvl.critic, q_bound=2, gamma=1.5)
+    with pytest.raises(ValueError, match="action_l2"):
+        HACLoss(lvl.actor, lvl.critic, q_bound=2, action_l2=-1.0)
     with pytest.raises(ValueError, match="horizon"):
         Level(0, obs_dim=1, goal_dim=1, action_low=[-1], action_high=[1], horizon=0)

@@ -163,8 +163,9 @@ def _level_batch(n, obs_dim, goal_dim, action_dim, seed=0):
     return TensorDict(td, [n])
 
 
-@pytest.mark.parametrize("explore_head, clip", [(False, True), (False, False), (True, True)])
-def test_one_fast_update_gives_the_hacloss_update(explore_head, clip):
+@pytest.mark.parametrize("explore_head, clip, action_l2", [(False, True, 0.0), (False, False, 0.0), (True, True, 0.0),
+                                                          (False, True, 0.5)])
+def test_one_fast_update_gives_the_hacloss_update(explore_head, clip, action_l2):
     # Same weights, batch and (non-trivial) Adam state: one update through each path.
     import copy
 
@@ -174,11 +175,13 @@ def test_one_fast_update_gives_the_hacloss_update(explore_head, clip):
     torch.manual_seed(0)
     lvl = Level(1, obs_dim=6, goal_dim=3, action_low=[-1, -2], action_high=[1, 2], horizon=3, explore=True)
     actor, critic = (lvl.explore_actor, lvl.explore_critic) if explore_head else (lvl.actor, lvl.critic)
-    ref = _Learner(actor, critic, q_bound=3.0, gamma=0.98, lr=1e-2, clip_target=clip)
+    kw = dict(q_bound=3.0, gamma=0.98, lr=1e-2, clip_target=clip, action_l2=action_l2,
+              action_bounds=(lvl.action_low, lvl.action_high))
+    ref = _Learner(actor, critic, **kw)
     for s in range(3):  # some Adam state first, through the reference path
         ref.update(_level_batch(64, 6, 0 if explore_head else 3, 2, seed=10 + s))
     a2, c2 = copy.deepcopy(actor), copy.deepcopy(critic)
-    fast = _Learner(a2, c2, q_bound=3.0, gamma=0.98, lr=1e-2, clip_target=clip)
+    fast = _Learner(a2, c2, **kw)
     fast.load_state_dict(copy.deepcopy(ref.state_dict()))
     batch = _level_batch(64, 6, 0 if explore_head else 3, 2, seed=1)
     before = [p.detach().clone() for p in a2.parameters()]

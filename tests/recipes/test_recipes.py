@@ -75,6 +75,22 @@ def test_each_recipe_runs_a_tiny_budget(tmp_path, task):
         assert bad.returncode == 2 and "--path-distances must be finite numbers >= 0" in bad.stderr
 
 
+def test_diagnose_explore_reads_pi_e_along_the_spiral(tmp_path):
+    out = run("spiral_maze.py", *TINY, "--method", "hacx", "--episodes", "2", "--rnd-phase", "1",
+              "--explore-reward", "stored", "--out", str(tmp_path / "run"))
+    assert out.returncode == 0, out.stderr[-2000:]
+    ex = run("diagnose.py", str(tmp_path / "run"), "--explore")
+    assert ex.returncode == 0, ex.stderr[-2000:]
+    lines = ex.stdout.splitlines()
+    split = next(i for i, ln in enumerate(lines) if ln.startswith("pi_e from states"))
+    rows, states = lines[3:split], lines[split + 2:]
+    assert rows and all(0 <= float(r.split()[2]) <= 1 and 0 <= float(r.split()[3]) <= 1 for r in rows), ex.stdout
+    assert [float(s.split()[0]) for s in states][:3] == pytest.approx([0.0, 10.0, 20.0], abs=0.5), ex.stdout
+    assert all(-5.0 <= float(s.split()[3]) <= 0.0 for s in states), ex.stdout  # Q in [-H, 0], H = 5
+    again = run("diagnose.py", str(tmp_path / "run"), "--explore")  # reads only: the same output again
+    assert again.stdout == ex.stdout
+
+
 @pytest.mark.parametrize(
     "args, message",
     [
@@ -106,7 +122,8 @@ def test_noise_random_and_pretrain_flags_reach_the_run(tmp_path):
     argv = ["--walker", "point", "--levels", "2", "--noise", "0.1", "0.3", "--random-action-prob", "0.2", "--pretrain", "0",
             "--subgoal-velocity", "on", "--rnd-update-steps", "50", "--rnd-epsilon", "0.3", "--explore-critic", "linear",
             "--input-scale", "bounds", "--goal-input", "relative", "--explore-reward", "stored", "--subgoal-range", "0.5",
-            "--penalty-goals", "also-subgoal", "--horizon", "4", "--top-horizon", "7", "--collect", "ahead"]
+            "--penalty-goals", "also-subgoal", "--horizon", "4", "--top-horizon", "7", "--collect", "ahead",
+            "--action-l2", "0.25"]
     [config] = configs_from_args(parser, parser.parse_args(argv), "reacher")
     trainer = build_run(config, str(tmp_path / "run"))
     assert (trainer.rnd.update_steps, trainer.rnd.epsilon) == (50, 0.3)
@@ -119,6 +136,7 @@ def test_noise_random_and_pretrain_flags_reach_the_run(tmp_path):
     assert [lvl.horizon for lvl in trainer.agent.levels] == [4, 7] and top.q_bound == 7.0  # -H of the top level
     assert trainer.collector.horizon == [4, 7] and trainer.agent.config.penalty_goals == "also-subgoal"
     assert trainer.config.collect == "ahead"
+    assert [lr.loss.action_l2 for lr in trainer.learners] == [0.25, 0.0]  # level 0's primitive actions only
     assert trainer.agent.levels[0].action_range is None and top.action_range[2].tolist() == [0.5] * 4
     assert top.explore_actor.module.action_range[2].tolist() == [0.5] * 4  # pi_e proposes in the same box
     assert [lvl.random_action_prob for lvl in trainer.agent.levels] == [0.2, 0.2]
@@ -139,13 +157,15 @@ def test_noise_random_and_pretrain_flags_reach_the_run(tmp_path):
     assert build_run(defaults, str(tmp_path / "default")).agent.levels[-1].action_range is None  # anywhere (HAC)
     assert build_run(defaults, str(tmp_path / "default")).agent.config.penalty_goals == "goal"  # HAC's
     assert build_run(defaults, str(tmp_path / "default")).config.collect == D.COLLECT == "serial"  # HAC's loop
+    assert build_run(defaults, str(tmp_path / "default")).learners[0].loss.action_l2 == D.ACTION_L2 == 0.0  # HAC's
     assert {lvl.horizon for lvl in build_run(defaults, str(tmp_path / "default")).agent.levels} == {D.HORIZON}
     assert (RNDCurriculum(input_low=[0.0], input_high=[1.0]).update_steps, defaults.rnd_epsilon) == (500, 0.5)
     # a run made before these flags existed (no such fields in its config.json) still resumes
     old = {k: v for k, v in defaults.to_dict().items()
            if k not in ("noise", "random_action_prob", "pretrain", "subgoal_velocity", "checkpoint_every",
                          "rnd_update_steps", "rnd_epsilon", "explore_critic", "input_scale", "goal_input",
-                         "explore_reward", "subgoal_range", "penalty_goals", "top_horizon", "collect")}
+                         "explore_reward", "subgoal_range", "penalty_goals", "top_horizon", "collect",
+                         "action_l2")}
     (tmp_path / "old").mkdir()
     (tmp_path / "old" / "config.json").write_text(json.dumps(old))
     _claim(parser, str(tmp_path / "old"), defaults, resume=True)  # no SystemExit
@@ -156,6 +176,7 @@ def test_noise_random_and_pretrain_flags_reach_the_run(tmp_path):
     assert rebuilt.agent.levels[-1].action_range is None  # and subgoals anywhere (HAC's)
     assert rebuilt.agent.config.penalty_goals == "goal" and rebuilt.agent.levels[-1].horizon == defaults.horizon
     assert rebuilt.config.collect == "serial"
+    assert rebuilt.config.action_l2 == 0.0 and rebuilt.learners[0].loss.action_l2 == 0.0  # no penalty then
 
 
 def test_out_folder_holding_another_run_is_refused(tmp_path):
