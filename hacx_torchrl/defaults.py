@@ -100,6 +100,12 @@ EXPLORE_REWARDS = ("current", "stored")
 # transition). Measured on the slow-point open field: with "current" a phase's rows are ~2 % of
 # pi_e's buffer, so its sampled "new" share is ~0.0005 (docs/results.md "When pi_e's reward is judged").
 EXPLORE_REWARD = "current"
+# Share of each of pi_e's batches drawn from its rows that pay it (a hindsight action whose next
+# state is new under the rule above); the rest uniform, as every other level's. 0: all uniform
+# (HAC's sampling, the paper's). Why an option: on the slow-point spiral 0.1-0.2 % of pi_e's rows
+# are new under the current predictor, all 140+ m along the corridor, so a uniform batch of 1,024
+# holds one or two and its critic never learns the way there (docs/results.md, "pi_e on the spiral").
+EXPLORE_NEW_SHARE = 0.0
 RND_EPSILON = 0.5  # this project: novelty threshold, in units of the target codes' spread (RNDCurriculum)
 RND_UPDATE_STEPS = 500  # this project: Adam steps of the end-of-phase "large update" (the paper gives no size)
 

@@ -173,6 +173,7 @@ def build_run(config: RunConfig, run_dir: str, *, progress: bool = True, device:
         batch_size=config.batch_size, eval_every=config.eval_every, test_episodes=config.test_episodes,
         checkpoint_every=config.checkpoint_every, seed=config.seed, progress=progress,
         device=device, learn_threads=learn_threads, explore_reward=config.explore_reward, collect=config.collect,
+        explore_new_share=config.explore_new_share,
         action_l2=ACTION_L2 if config.action_l2 is None else config.action_l2,
     )
     return Trainer(env, hierarchy, cfg, run_dir=run_dir, rnd=rnd, run_config=config.to_dict())

@@ -111,6 +111,9 @@ class RunConfig:
     explore_reward: str = _field(D.EXPLORE_REWARD, "HACx/rnd: when pi_e's RND reward is judged: current (at "
                                  "every sample, by the current predictor) or stored (once, when the row is stored, "
                                  "by its phase's predictor; HAC's code stores rewards)", choices=D.EXPLORE_REWARDS)
+    explore_new_share: float = _field(D.EXPLORE_NEW_SHARE, "HACx/rnd: share of each of pi_e's batches drawn from its "
+                                      "rows that pay it (a new state reached, by --explore-reward's rule); the rest "
+                                      "uniform (0: all uniform, HAC's sampling)", low=0.0, high=1.0)
     input_scale: str = _field(D.INPUT_SCALE, "the networks' inputs: raw (HAC's) or bounds (positions and other "
                               "bounded coordinates divided by max(|low|, |high|, 1) of their goal space; measured on "
                               "the 450 m open field: the top level's critic stays off its floor, level 0's saturates "

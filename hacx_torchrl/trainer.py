@@ -63,6 +63,10 @@ class TrainerConfig:
             recomputes it at every sample with the current predictor; ``"stored"`` judges each
             row once when it is stored, with its phase's predictor, and keeps it (HAC's code
             stores rewards with the transition).
+        explore_new_share: share of each of pi_e's batches drawn uniformly from its rows that
+            pay it (hindsight actions whose next state is new under ``explore_reward``'s rule,
+            judged after this episode's RND update), the rest uniform from all its rows; 0
+            (the default): all uniform, HAC's sampling. Without such rows the batch is uniform.
         collect: how training episodes are collected (``D.COLLECTS``): ``"serial"`` (HAC's:
             collect, then learn) or ``"ahead"``: the next episode runs in a
             :class:`~hacx_torchrl.collector_process.CollectorProcess` while this one's updates
@@ -95,6 +99,7 @@ class TrainerConfig:
     device: str = "cpu"
     learn_threads: int = 1  # 2 threads measured slower on 2 quiet cores (docs/benchmarks.md)
     explore_reward: str = D.EXPLORE_REWARD
+    explore_new_share: float = D.EXPLORE_NEW_SHARE
     collect: str = D.COLLECT
     map_resolution: float = D.MAP_RESOLUTION
     progress: bool = True
@@ -121,6 +126,8 @@ class TrainerConfig:
                 bad(name, "a finite number > 0")
         if not _is_real(self.action_l2) or not math.isfinite(self.action_l2) or self.action_l2 < 0:
             bad("action_l2", "a finite number >= 0")
+        if not _is_real(self.explore_new_share) or not 0 <= self.explore_new_share <= 1:
+            bad("explore_new_share", "a number in [0, 1]")
         if self.explore_reward not in D.EXPLORE_REWARDS:
             bad("explore_reward", " or ".join(map(repr, D.EXPLORE_REWARDS)))
         if self.collect not in D.COLLECTS:
@@ -475,11 +482,16 @@ class Trainer:
                     jobs.append((f"level_{i}", learner, cur, self._draw(rb)))
         explore = learning and self.explorer is not None and len(self.explore_buffer) > cfg.min_buffer
         idx_e = self._draw(self.explore_buffer) if explore else None
+        # where the paying rows go in each batch, drawn here so that threads do not change the stream
+        pick_e = torch.rand(idx_e[1].shape, device=idx_e[1].device) if explore and cfg.explore_new_share else None
 
         def curriculum_then_explorer() -> dict[str, float]:
             out = self._end_rnd_episodes()
             if explore:
-                rows = exploration_batch(_gather(*idx_e), self.rnd, stored=cfg.explore_reward == "stored")
+                rb, idx = idx_e
+                if pick_e is not None:  # after the RND update: the rows that pay pi_e now
+                    idx = self._with_paying_rows(rb, idx, pick_e)
+                rows = exploration_batch(_gather(rb, idx), self.rnd, stored=cfg.explore_reward == "stored")
                 # share of sampled rows that reached a "new" state: pi_e's only positive signal
                 new = float((rows.get(("next", "reward")) == 0).float().mean())
                 out.update({**self._run_updates("explore", self.explorer, None, rows), "new_frac/explore": new})
@@ -501,6 +513,24 @@ class Trainer:
         """``(buffer, indices [updates, batch])``: what ``updates`` calls of ``rb.sample`` would draw."""
         n = min(len(rb), self.config.batch_size)
         return rb, torch.randint(0, len(rb), (self.config.updates, n), device=rb.storage.device)
+
+    def _with_paying_rows(self, rb, idx: torch.Tensor, pick: torch.Tensor) -> torch.Tensor:
+        """``idx`` with its first ``explore_new_share`` of each batch's columns replaced by rows that pay pi_e.
+
+        ``pick`` (uniform in [0, 1), the shape of ``idx``) chooses among those rows. The paying rows are the
+        hindsight actions whose reward under ``explore_reward``'s rule is 0 (a new state reached).
+        """
+        n, stored = len(rb), self.config.explore_reward == "stored"
+        keys = ["transition_type", ("next", "reward"), *(self.rnd.out_keys if stored else self.rnd.in_keys)]
+        every = exploration_batch(rb.storage[:n].select(*keys).clone(), self.rnd, stored=stored)
+        ha = every.get("transition_type") == int(TransitionType.HINDSIGHT_ACTION)
+        paying = torch.nonzero(ha & (every.get(("next", "reward")).reshape(-1) == 0)).reshape(-1).to(idx.device)
+        if not len(paying):
+            return idx
+        k = round(self.config.explore_new_share * idx.shape[1])
+        idx = idx.clone()
+        idx[:, :k] = paying[(pick[:, :k] * len(paying)).long().clamp_max(len(paying) - 1)]
+        return idx
 
     def _run_updates(self, name: str, learner: _Learner, cur: CuriosityReward | None, rows) -> dict[str, float]:
         """``updates`` updates of one learner on its gathered rows (``[updates * batch]``)."""

@@ -257,3 +257,43 @@ def test_device_option_puts_the_learning_step_there_and_the_collector_resyncs(tm
     assert (t.collector._actors[0].layers[0][0] == w).all()
     with pytest.raises(ValueError, match="device"):
         TrainerConfig(device="bogus").validate()
+
+
+@pytest.mark.parametrize("explore_reward", ["current", "stored"])
+def test_explore_new_share_puts_that_share_of_paying_rows_in_each_batch(tmp_path, monkeypatch, explore_reward):
+    # 3 updates of 16 rows: with share 0.25, the first 4 columns of each batch are rows that pay
+    # pi_e (a hindsight action reaching a new state), whatever their share of the buffer.
+    from hacx_torchrl.trainer import _gather
+
+    t = make_trainer(tmp_path, "hacx", phase_episodes=100, explore_reward=explore_reward)
+    t.config.updates, t.config.batch_size, t.config.pretrain_episodes, t.config.explore_new_share = 3, 16, 0, 0.25
+    for _ in range(3):
+        t.store(t.collector.rollout())
+    rb = t.explore_buffer
+    every = rb.storage[:len(rb)]
+    ha = every.get("transition_type") == int(TransitionType.HINDSIGHT_ACTION)
+    paying = torch.nonzero(ha).reshape(-1)[:2]  # two rows pay now, nothing else does
+    x0 = every.get(t.rnd.in_keys[0])[paying][:, 0]
+    if explore_reward == "stored":
+        r = torch.full_like(every.get(t.rnd.out_keys[0]), -1.0)
+        r[paying] = 0.0
+        rb.storage._storage.get(t.rnd.out_keys[0])[:len(rb)].copy_(r)  # the rewards stored with the rows
+    else:
+        monkeypatch.setattr(t.rnd, "_apply_transform", lambda x: torch.isin(x[..., 0], x0).float().sub(1).unsqueeze(-1))
+    seen = []
+    monkeypatch.setattr(t, "_run_updates", lambda name, learner, cur, rows: seen.append((name, rows)) or {})
+    torch.manual_seed(3)
+    t.learn()
+    [rows] = [r for name, r in seen if name == "explore"]
+    assert len(rb) > 16
+    reward = rows.get(("next", "reward")).reshape(3, 16)
+    assert (reward[:, :4] == 0).all()  # the share, exactly
+    assert bool(torch.isin(rows.get("index").reshape(3, 16)[:, :4], every.get("index")[paying]).all())
+    t.config.explore_new_share = 0.0  # off: the uniform draw, where two paying rows are rare
+    seen.clear()
+    torch.manual_seed(3)
+    t.learn()
+    [rows] = [r for name, r in seen if name == "explore"]
+    assert (rows.get(("next", "reward")) == 0).float().mean() < 0.25
+    with pytest.raises(ValueError, match="explore_new_share"):
+        TrainerConfig(explore_new_share=1.5)
