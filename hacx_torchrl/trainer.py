@@ -328,6 +328,8 @@ class Trainer:
         if self.rnd is not None:
             self._goal_map = self.rnd_goal_map()
         self._rnd_pending = 0  # stored episodes not yet counted by the RND curriculum
+        self._paying: tuple[int, torch.Tensor] | None = None  # (RND phase, which of pi_e's slots pay it then)
+        self._unjudged: list[torch.Tensor] = []  # pi_e's slots written since they were last judged
         self._pool: ThreadPoolExecutor | None = None  # learn()'s threads, made at first use
         self.episode = 0  # training episodes done
         self.total_steps = 0
@@ -420,7 +422,9 @@ class Trainer:
                     rows = td[keep]
                     if self.config.explore_reward == "stored":
                         rows = self.rnd(rows)  # judged now, by this phase's predictor (updated in learn())
-                    self.explore_buffer.extend(rows.to(self.device))
+                    slots = self.explore_buffer.extend(rows.to(self.device))
+                    if self.config.explore_new_share:
+                        self._unjudged.append(slots)
                 self.rnd.record(visited)
                 self._rnd_pending += part["episodes"].numel()  # counted (and a phase ended) in learn()
 
@@ -521,10 +525,20 @@ class Trainer:
         hindsight actions whose reward under ``explore_reward``'s rule is 0 (a new state reached).
         """
         n, stored = len(rb), self.config.explore_reward == "stored"
-        keys = ["transition_type", ("next", "reward"), *(self.rnd.out_keys if stored else self.rnd.in_keys)]
-        every = exploration_batch(rb.storage[:n].select(*keys).clone(), self.rnd, stored=stored)
-        ha = every.get("transition_type") == int(TransitionType.HINDSIGHT_ACTION)
-        paying = torch.nonzero(ha & (every.get(("next", "reward")).reshape(-1) == 0)).reshape(-1).to(idx.device)
+        # A row's reward changes only when the RND phase does (its predictor is frozen within a
+        # phase): judge every row once per phase, and then only the rows written since.
+        if self._paying is None or self._paying[0] != self.rnd.phase:
+            self._paying = (self.rnd.phase, torch.zeros(rb.storage.max_size, dtype=torch.bool, device=idx.device))
+            slots = torch.arange(n, device=idx.device)
+        else:
+            slots = torch.cat(self._unjudged) if self._unjudged else idx.new_zeros(0)
+        self._unjudged = []
+        if len(slots):
+            keys = ["transition_type", ("next", "reward"), *(self.rnd.out_keys if stored else self.rnd.in_keys)]
+            rows = exploration_batch(rb.storage.get(slots).select(*keys), self.rnd, stored=stored)
+            ha = rows.get("transition_type") == int(TransitionType.HINDSIGHT_ACTION)
+            self._paying[1][slots] = (ha & (rows.get(("next", "reward")).reshape(-1) == 0)).to(idx.device)
+        paying = torch.nonzero(self._paying[1][:n]).reshape(-1)
         if not len(paying):
             return idx
         k = round(self.config.explore_new_share * idx.shape[1])

@@ -297,3 +297,31 @@ def test_explore_new_share_puts_that_share_of_paying_rows_in_each_batch(tmp_path
     assert (rows.get(("next", "reward")) == 0).float().mean() < 0.25
     with pytest.raises(ValueError, match="explore_new_share"):
         TrainerConfig(explore_new_share=1.5)
+
+
+def test_paying_rows_judged_incrementally_match_a_full_judgement(tmp_path, monkeypatch):
+    # The cache judges each row once per RND phase; after new rows and after a phase end it must
+    # say what judging every row afresh says.
+    t = make_trainer(tmp_path, "hacx", phase_episodes=2)
+    t.config.explore_new_share = 0.5
+    rb = t.explore_buffer
+    idx, pick = torch.zeros(1, 4, dtype=torch.long), torch.rand(1, 4)
+    threshold = {"x": 0.0}  # a row is new where its next state's x is above the threshold
+    monkeypatch.setattr(t.rnd, "_apply_transform", lambda x: (x[..., 0] > threshold["x"]).float().sub(1).unsqueeze(-1))
+
+    def fresh():
+        saved, t._paying, t._unjudged = t._paying, None, []
+        t._with_paying_rows(rb, idx, pick)
+        out, t._paying = t._paying[1][:len(rb)].clone(), saved
+        return out
+
+    for step in range(4):
+        t.store(t.collector.rollout())
+        if step == 2:  # a phase ends and the predictor changes: every row is judged again
+            threshold["x"] = 1.0
+            t.rnd.end_episode(2)
+        pending = list(t._unjudged)
+        t._with_paying_rows(rb, idx, pick)
+        assert pending or step == 0
+        torch.testing.assert_close(t._paying[1][:len(rb)], fresh())
+    assert t._paying[0] == t.rnd.phase and 0 < int(t._paying[1].sum()) < len(rb)
