@@ -49,9 +49,9 @@ class HACLoss(DDPGLoss):
         loss_function: ``"l2"`` (HAC: MSE), ``"l1"`` or ``"smooth_l1"``.
         action_l2: weight of HER's action penalty added to the actor's loss,
             ``action_l2 * mean(((a - centre) / half_range) ** 2)`` over the batch and the action's
-            dimensions (HAC: 0, none; HER's code: 1.0). It keeps a tanh actor off its bounds where
-            the critic's gradient is weak: without it, a level-0 actor can saturate within its first
-            updates and never recover (its gradient through the tanh vanishes).
+            dimensions (HAC: 0, none; HER's code: 1.0). It pulls a tanh actor towards the centre
+            while the critic's gradient is weak; it cannot pull back a saturated one, whose gradient
+            through the tanh vanishes for the penalty too (docs/results.md, "Why the ant stalls").
         action_bounds: ``(low, high)`` of the action, for the centre and half range of the
             penalty (default: centre 0, half range 1).
 

@@ -27,7 +27,7 @@
 #   bash recipes/run_results.sh slow-spiral-range-penalty  # ... box 450, --penalty-goals also-subgoal
 #   bash recipes/run_results.sh slow-spiral-range-penalty-h40  # ... and --top-horizon 40
 #   bash recipes/run_results.sh slow-spiral-range-top10-h50  # ... top box 10 m, --top-horizon 50
-#   bash recipes/run_results.sh slow-spiral-h40-current  # penalty-h40 with pi_e's reward judged now (HACx only)
+#   bash recipes/run_results.sh slow-spiral-h40-current  # penalty-h40 with pi_e's reward judged now (and HAC's pair)
 #   bash recipes/run_results.sh slow-spiral-h40-new-share  # ... and a tenth of pi_e's batches from rows that pay it
 #   bash recipes/run_results.sh slow-open-range-top40  # slow-open-range with the top level's box at 40 m
 #   SEEDS="0 1" bash recipes/run_results.sh ant3-hac  # 3 levels (HAC's published ant configuration)
