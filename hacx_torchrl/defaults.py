@@ -72,9 +72,9 @@ UPDATES = 40  # HAC: updates per level per episode
 BATCH_SIZE = 1024  # HAC
 LR = 1e-3  # HAC: Adam, actors and critics
 # HER's action penalty on level 0's actor (weight of mean(normalised action ** 2) in its loss).
-# HAC has none (0); HER's code uses 1.0. Measured on ant four rooms (docs/results.md, "Why
-# level 0 stalls"): without it the level-0 actor is at its bounds after the first episode's
-# updates and stays there on some seeds (the ant never walks).
+# HAC has none (0); HER's code uses 1.0. Measured on ant four rooms (docs/results.md, "Why the
+# ant stalls on some seeds"): level 0's actor is at its bounds after the first episode's updates
+# and stays there on some seeds; 0.1 delays that but did not keep seed 4 off its bounds.
 ACTION_L2 = 0.0
 MIN_BUFFER = 250  # HAC: a level learns once its buffer holds more
 EVAL_EVERY = 100  # HAC: training episodes between tests
@@ -103,8 +103,8 @@ EXPLORE_REWARD = "current"
 # Share of each of pi_e's batches drawn from its rows that pay it (a hindsight action whose next
 # state is new under the rule above); the rest uniform, as every other level's. 0: all uniform
 # (HAC's sampling, the paper's). Why an option: on the slow-point spiral 0.1-0.2 % of pi_e's rows
-# are new under the current predictor, all 140+ m along the corridor, so a uniform batch of 1,024
-# holds one or two and its critic never learns the way there (docs/results.md, "pi_e on the spiral").
+# are new under the current predictor, all 140+ m along the corridor, so a uniform batch of 256
+# holds fewer than one and its critic never learns the way there (docs/results.md, "pi_e on the spiral").
 EXPLORE_NEW_SHARE = 0.0
 RND_EPSILON = 0.5  # this project: novelty threshold, in units of the target codes' spread (RNDCurriculum)
 RND_UPDATE_STEPS = 500  # this project: Adam steps of the end-of-phase "large update" (the paper gives no size)

@@ -466,9 +466,9 @@ def explore_rows(rows: TensorDictBase, is_new: Callable[[torch.Tensor], torch.Te
     stored = (rows.get(stored_key).reshape(-1).cpu().numpy() == 0) if stored_key in rows.keys(True, True) else None
     centres, along = layouts.corridor_cells(layout, cell=cell)
     d = _path_along(centres, along, nxt.cpu().numpy().astype(np.float64))
-    out = []
-    for k in np.unique(np.floor(d / bin)).astype(int):
-        m = np.floor(d / bin) == k
+    bins, out = np.floor(d / bin).astype(int), []
+    for k in np.unique(bins):
+        m = bins == k
         out.append({"start": float(k * bin), "rows": int(m.sum()), "current_new": float(cur[m].mean()),
                     "stored_new": float("nan") if stored is None else float(stored[m].mean())})
     return out
@@ -565,8 +565,7 @@ def corridor_subgoals(agent: Hierarchy, index: int, layout: layouts.Layout, dist
 
     candidates = project_sub(rest(centres))  # every corridor cell as a subgoal, at rest
     low, high = level.action_low.numpy().astype(np.float64), level.action_high.numpy().astype(np.float64)
-    actor, critic = level.actor.module, level.critic.module
-    f32 = lambda x: torch.as_tensor(x, dtype=torch.float32)  # noqa: E731
+    actor, critic, f32 = level.actor.module, level.critic.module, _f32
     out = []
     for D in distances:
         at = [int(np.abs(along - d).argmin()) for d in np.arange(0.0, along.max() - D + 1e-9, step)]
@@ -582,8 +581,7 @@ def corridor_subgoals(agent: Hierarchy, index: int, layout: layouts.Layout, dist
         q_greedy = critic(f32(state), f32(goal), f32(greedy)).numpy()[:, 0]
         best, q_best = [], []
         for s, g in zip(state, goal):
-            lo, hi = action_box(s, low, high, level.action_range)
-            ok = np.all((candidates >= lo - 1e-9) & (candidates <= hi + 1e-9), axis=1)
+            ok = _in_box(candidates, s, low, high, level.action_range)
             n = int(ok.sum())
             q = critic(f32(s).expand(n, -1), f32(g).expand(n, -1), f32(candidates[ok])).numpy()[:, 0]
             best.append(centres[ok][q.argmax()])
@@ -620,21 +618,29 @@ def explore_subgoals(agent: Hierarchy, layout: layouts.Layout, *, step: float = 
     state = _at_rest(centres[at], top.obs_dim)
     candidates = agent.task_spec.project_subgoal(_at_rest(centres, top.obs_dim))
     low, high = top.action_low.numpy().astype(np.float64), top.action_high.numpy().astype(np.float64)
-    actor, critic = top.explore_actor.module, top.explore_critic.module
-    f32 = lambda x: torch.as_tensor(x, dtype=torch.float32)  # noqa: E731
+    actor, critic, f32 = top.explore_actor.module, top.explore_critic.module, _f32
     greedy = actor(f32(state)).numpy().astype(np.float64)
     q_greedy = critic(f32(state), f32(greedy)).numpy()[:, 0]
     progress = _path_along(centres, along, greedy[:, :2]) - along[at]
     inside = ~layout.is_free(greedy[:, :2])
     out = []
     for k, (i, s) in enumerate(zip(at, state)):
-        lo, hi = action_box(s, low, high, top.action_range)
-        ok = np.flatnonzero(np.all((candidates >= lo - 1e-9) & (candidates <= hi + 1e-9), axis=1))
+        ok = np.flatnonzero(_in_box(candidates, s, low, high, top.action_range))
         q = critic(f32(s).expand(len(ok), -1), f32(candidates[ok])).numpy()[:, 0]
         out.append({"along": float(along[i]), "progress": float(progress[k]), "inside": float(inside[k]),
                     "q_greedy": float(q_greedy[k]), "best_progress": float(along[ok[q.argmax()]] - along[i]),
                     "q_best": float(q.max()), "q_median": float(np.median(q))})
     return out
+
+
+def _f32(x) -> torch.Tensor:
+    return torch.as_tensor(x, dtype=torch.float32)
+
+
+def _in_box(candidates: np.ndarray, state: np.ndarray, low: np.ndarray, high: np.ndarray, action_range) -> np.ndarray:
+    """Which ``candidates`` (subgoals) lie inside a level's action box around ``state`` (a bool mask)."""
+    lo, hi = action_box(state, low, high, action_range)
+    return np.all((candidates >= lo - 1e-9) & (candidates <= hi + 1e-9), axis=1)
 
 
 def _at_rest(xy: np.ndarray, state_dim: int) -> np.ndarray:

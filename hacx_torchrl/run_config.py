@@ -85,7 +85,7 @@ class RunConfig:
               "HAC's final ant settings: --noise 0.2 --random-action-prob 0.3 --pretrain 30", low=0)
     action_l2: float | None = _field(
         None, f"weight of HER's action penalty on level 0's actor, mean(normalised action ** 2) in its loss "
-              f"(default: {D.ACTION_L2}, HAC's: none; it keeps the actor off its bounds)", low=0.0)
+              f"(default: {D.ACTION_L2}, HAC's: none; it delays the actor's saturation, measured not to undo it)", low=0.0)
     subgoal_velocity: str | None = _field(
         None, "velocity targets in the subgoals (default: the walker's: ant on, HAC's (x, y, z, vx, vy); point off); "
               "ant off = (x, y, z)", choices=("on", "off"))

@@ -146,8 +146,7 @@ if __name__ == "__main__":
         print(f"pi_e's buffer ({n} rows): its hindsight-action rows by where they end, judged by the current RND "
               f"(phase {trainer.rnd.phase}) and by the reward stored with them (nan: not stored):")
         print("  along (m)    rows  new now  new when stored")
-        rows = trainer.explore_buffer.storage[:n] if n else None
-        for r in (explore_rows(rows, trainer.rnd.is_new, layout) if n else []):
+        for r in (explore_rows(trainer.explore_buffer.storage[:n], trainer.rnd.is_new, layout) if n else []):
             print(f"  {r['start']:9g}  {r['rows']:6d}  {r['current_new']:7.3f}  {r['stored_new']:15.3f}")
         print("pi_e from states at rest every 10 m of corridor (progress: path gained by the subgoal; Q: attempts "
               "to a new state, negated):")
