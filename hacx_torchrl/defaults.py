@@ -76,6 +76,13 @@ LR = 1e-3  # HAC: Adam, actors and critics
 # ant stalls on some seeds"): level 0's actor is at its bounds after the first episode's updates
 # and stays there on some seeds; 0.1 delays that but did not keep seed 4 off its bounds.
 ACTION_L2 = 0.0
+# A penalty on every level's actor tanh argument z (weight of mean(z ** 2) in its loss) and a
+# margin m keeping every level's clipped TD target in [-(1 - m) H, 0]. HAC has neither (0, 0).
+# Why options: a saturated tanh or a sigmoid critic whose targets are all -H gets no gradient
+# back (docs/results.md "Why the ant stalls on some seeds"); z's penalty has a gradient 2 z that
+# grows with the saturation, and the margin bounds the critic's logit by ln((1 - m) / m).
+PREACT_L2 = 0.0
+TARGET_MARGIN = 0.0
 MIN_BUFFER = 250  # HAC: a level learns once its buffer holds more
 EVAL_EVERY = 100  # HAC: training episodes between tests
 TEST_EPISODES = 50  # the paper (HAC: 100)

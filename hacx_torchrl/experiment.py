@@ -20,7 +20,7 @@ import torch
 
 import hacx_envs
 from hacx_torchrl.checkpoint import CheckpointError, latest_checkpoint, verify
-from hacx_torchrl.defaults import ACTION_L2, DOMAIN_DEFAULTS, WALKER_DEFAULTS
+from hacx_torchrl.defaults import ACTION_L2, DOMAIN_DEFAULTS, PREACT_L2, TARGET_MARGIN, WALKER_DEFAULTS
 from hacx_torchrl.goal_env import GoalEnv
 from hacx_torchrl.hierarchy import Hierarchy, preset
 from hacx_torchrl.rnd import RNDCurriculum
@@ -30,7 +30,7 @@ from hacx_torchrl.trainer import Trainer, TrainerConfig
 __all__ = ["DOMAIN_DEFAULTS", "WALKER_DEFAULTS", "build_parser", "build_run", "check_output_file", "configs_from_args",
            "main", "open_run", "rebuild_run"]
 
-_EXPLORATION_FIELDS = ("noise", "random_action_prob", "pretrain", "action_l2")
+_EXPLORATION_FIELDS = ("noise", "random_action_prob", "pretrain", "action_l2", "preact_l2", "target_margin")
 # may change when a run is resumed (a longer budget, other evaluations); every other field may not
 _RESUMABLE_FIELDS = ("episodes", "steps", "eval_every", "test_episodes", "checkpoint_every", "layout")  # layout: a path
 _OWN_FILES = ("config.json.tmp",)  # what a run killed before its first row leaves
@@ -175,6 +175,8 @@ def build_run(config: RunConfig, run_dir: str, *, progress: bool = True, device:
         device=device, learn_threads=learn_threads, explore_reward=config.explore_reward, collect=config.collect,
         explore_new_share=config.explore_new_share,
         action_l2=ACTION_L2 if config.action_l2 is None else config.action_l2,
+        preact_l2=PREACT_L2 if config.preact_l2 is None else config.preact_l2,
+        target_margin=TARGET_MARGIN if config.target_margin is None else config.target_margin,
     )
     return Trainer(env, hierarchy, cfg, run_dir=run_dir, rnd=rnd, run_config=config.to_dict())
 

@@ -120,15 +120,23 @@ class GoalActor(nn.Module):
                 raise ValueError(f"GoalActor: action_range needs {self.action_dim} finite half-widths > 0, got {r.tolist()}")
             self.half_range = r  # the tanh's scale: the box's half-width around the state
 
-    def forward(self, observation: torch.Tensor, goal: torch.Tensor | None = None) -> torch.Tensor:
+    def preactivation(self, observation: torch.Tensor, goal: torch.Tensor | None = None) -> torch.Tensor:
+        """The tanh's argument ``MLP([s, g] / input_scale)`` (where a saturated actor shows)."""
         x = observation if self.goal_dim == 0 else torch.cat(
             [observation, _relative(goal, observation, self.goal_proj, self.goal_proj_offset)], -1)
         if self.in_scale is not None:
             x = x / self.in_scale
+        return self.net(x)
+
+    def forward(self, observation: torch.Tensor, goal: torch.Tensor | None = None) -> torch.Tensor:
+        return self.squash(self.preactivation(observation, goal), observation)
+
+    def squash(self, z: torch.Tensor, observation: torch.Tensor) -> torch.Tensor:
+        """The action of a pre-activation ``z`` (:meth:`preactivation`) at ``observation``."""
         if self.range_proj is None:
-            return torch.tanh(self.net(x)) * self.half_range + self.offset
+            return torch.tanh(z) * self.half_range + self.offset
         centre = observation @ self.range_proj + self.range_proj_offset
-        return torch.clamp(centre + torch.tanh(self.net(x)) * self.half_range, self.low, self.high)
+        return torch.clamp(centre + torch.tanh(z) * self.half_range, self.low, self.high)
 
     @property
     def action_range(self) -> tuple[np.ndarray, np.ndarray, np.ndarray] | None:

@@ -50,10 +50,20 @@ class HACLoss(DDPGLoss):
         action_l2: weight of HER's action penalty added to the actor's loss,
             ``action_l2 * mean(((a - centre) / half_range) ** 2)`` over the batch and the action's
             dimensions (HAC: 0, none; HER's code: 1.0). It pulls a tanh actor towards the centre
-            while the critic's gradient is weak; it cannot pull back a saturated one, whose gradient
-            through the tanh vanishes for the penalty too (docs/results.md, "Why the ant stalls").
+            where the critic's action gradient is weaker than the penalty's; both pass through the
+            tanh's derivative, so a critic that pushes harder keeps the actor saturated
+            (docs/results.md, "Why the ant stalls").
         action_bounds: ``(low, high)`` of the action, for the centre and half range of the
             penalty (default: centre 0, half range 1).
+        preact_l2: weight of a penalty on the actor's tanh argument ``z``
+            (``GoalActor.preactivation``), ``preact_l2 * mean(z ** 2)`` added to the actor's loss
+            (HAC: 0, none). Its gradient ``2 z`` does not pass through the tanh's derivative, so
+            it wins against any critic once the actor is deep enough in the tail (this project's;
+            docs/algorithm.md).
+        target_margin: a fraction ``m`` in ``[0, 1)``: clipped targets lie in
+            ``[-(1 - m) * q_bound, 0]`` (HAC: 0). A sigmoid critic regressed to exactly
+            ``-q_bound`` drives its logit without bound; with a margin it stops at
+            ``ln((1 - m) / m)`` (4.6 for 0.01). Ignored with ``clip_target=False``.
 
     Examples:
         >>> import torch
@@ -98,14 +108,21 @@ class HACLoss(DDPGLoss):
         loss_function: str = "l2",
         action_l2: float = 0.0,
         action_bounds: tuple | None = None,
+        preact_l2: float = 0.0,
+        target_margin: float = 0.0,
     ) -> None:
         if q_bound <= 0:
             raise ValueError(f"HACLoss: q_bound must be > 0, got {q_bound}")
         if not action_l2 >= 0:
             raise ValueError(f"HACLoss: action_l2 must be >= 0, got {action_l2}")
+        if not preact_l2 >= 0:
+            raise ValueError(f"HACLoss: preact_l2 must be >= 0, got {preact_l2}")
+        if not 0 <= target_margin < 1:
+            raise ValueError(f"HACLoss: target_margin must be in [0, 1), got {target_margin}")
         if not 0 <= gamma <= 1:
             raise ValueError(f"HACLoss: gamma must be in [0, 1], got {gamma}")
         self.q_bound, self.clip_target = float(q_bound), bool(clip_target)
+        self.target_margin = float(target_margin)
         super().__init__(
             actor_network,
             value_network,
@@ -114,7 +131,7 @@ class HACLoss(DDPGLoss):
             delay_value=False,
         )
         self.make_value_estimator(ValueEstimators.TD0, gamma=gamma)
-        self.action_l2 = float(action_l2)
+        self.action_l2, self.preact_l2 = float(action_l2), float(preact_l2)
         low, high = (-1.0, 1.0) if action_bounds is None else action_bounds
         low, high = torch.as_tensor(low, dtype=torch.float32), torch.as_tensor(high, dtype=torch.float32)
         self.register_buffer("action_centre", (high + low) / 2)
@@ -124,20 +141,29 @@ class HACLoss(DDPGLoss):
         """HER's action penalty of a batch of actions: ``mean(((a - centre) / half_range) ** 2)``."""
         return ((action - self.action_centre) / self.action_half_range).pow(2).mean()
 
+    @staticmethod
+    def preact_penalty(z: torch.Tensor) -> torch.Tensor:
+        """The tanh-argument penalty of a batch of pre-activations: ``mean(z ** 2)``."""
+        return z.pow(2).mean()
+
     def loss_actor(self, tensordict: TensorDictBase) -> tuple[torch.Tensor, dict]:
         loss, metadata = super().loss_actor(tensordict)
-        if self.action_l2:  # the actor's action again, with gradients (DDPGLoss does not return it)
+        if self.action_l2 or self.preact_l2:  # the actor's output again, with gradients (DDPGLoss keeps neither)
             td = tensordict.select(*self.actor_in_keys, strict=False).detach()
             with self.actor_network_params.to_module(self.actor_network):
-                action = self.actor_network(td).get(self.actor_network.out_keys[0])
-            loss = loss + self.action_l2 * self.action_penalty(action)
+                if self.action_l2:
+                    action = self.actor_network(td).get(self.actor_network.out_keys[0])
+                    loss = loss + self.action_l2 * self.action_penalty(action)
+                if self.preact_l2:
+                    z = self.actor_network.module.preactivation(*(td.get(k) for k in self.actor_network.in_keys))
+                    loss = loss + self.preact_l2 * self.preact_penalty(z)
         return loss, metadata
 
     def make_value_estimator(self, value_type: ValueEstimators | None = None, **hyperparams) -> HACLoss:
         if value_type not in (None, ValueEstimators.TD0):
             raise ValueError(f"HACLoss: only ValueEstimators.TD0 is supported, got {value_type}")
         gamma = hyperparams.pop("gamma", 0.98)
-        low, high = (-self.q_bound, 0.0) if self.clip_target else (-float("inf"), float("inf"))
+        low, high = self.target_bounds
         self._value_estimator = _ClippedTD0Estimator(
             low=low, high=high, gamma=gamma, value_network=self.actor_critic, **hyperparams
         )
@@ -148,6 +174,13 @@ class HACLoss(DDPGLoss):
             terminated=self.tensor_keys.terminated,
         )
         return self
+
+    @property
+    def target_bounds(self) -> tuple[float, float]:
+        """``(low, high)`` of the TD target: ``(-(1 - target_margin) * q_bound, 0)``, or unbounded without clipping."""
+        if not self.clip_target:
+            return -float("inf"), float("inf")
+        return -(1.0 - self.target_margin) * self.q_bound, 0.0
 
     @property
     def gamma(self) -> float:

@@ -47,6 +47,10 @@ class TrainerConfig:
         action_l2: weight of HER's action penalty on level 0's actor (primitive actions),
             ``action_l2 * mean(((a - centre) / half_range) ** 2)`` added to its loss
             (:class:`~hacx_torchrl.HACLoss`); HAC: 0 (none), HER's code: 1.0.
+        preact_l2: weight of the tanh-argument penalty ``mean(z ** 2)`` on every level's actor
+            (:class:`~hacx_torchrl.HACLoss`'s ``preact_l2``; not pi_e's); HAC: 0 (none).
+        target_margin: every level's clipped TD targets lie in ``[-(1 - m) H, 0]``
+            (:class:`~hacx_torchrl.HACLoss`'s ``target_margin``; not pi_e's); HAC: 0.
         min_buffer: a level learns only once its buffer holds more than this (HAC: 250).
         eval_every: training episodes between evaluations (HAC: 100).
         test_episodes: greedy test episodes per evaluation (the paper: 50; HAC: 100).
@@ -89,6 +93,8 @@ class TrainerConfig:
     batch_size: int = D.BATCH_SIZE
     lr: float = D.LR
     action_l2: float = D.ACTION_L2
+    preact_l2: float = D.PREACT_L2
+    target_margin: float = D.TARGET_MARGIN
     min_buffer: int = D.MIN_BUFFER
     eval_every: int = D.EVAL_EVERY
     test_episodes: int = D.TEST_EPISODES
@@ -126,6 +132,10 @@ class TrainerConfig:
                 bad(name, "a finite number > 0")
         if not _is_real(self.action_l2) or not math.isfinite(self.action_l2) or self.action_l2 < 0:
             bad("action_l2", "a finite number >= 0")
+        if not _is_real(self.preact_l2) or not math.isfinite(self.preact_l2) or self.preact_l2 < 0:
+            bad("preact_l2", "a finite number >= 0")
+        if not _is_real(self.target_margin) or not 0 <= self.target_margin <= 0.5:
+            bad("target_margin", "a number in [0, 0.5]")
         if not _is_real(self.explore_new_share) or not 0 <= self.explore_new_share <= 1:
             bad("explore_new_share", "a number in [0, 1]")
         if self.explore_reward not in D.EXPLORE_REWARDS:
@@ -175,9 +185,11 @@ class _Learner:
     """
 
     def __init__(self, actor, critic, *, q_bound: float, gamma: float, lr: float, clip_target: bool,
-                 action_l2: float = 0.0, action_bounds: tuple | None = None) -> None:
+                 action_l2: float = 0.0, action_bounds: tuple | None = None, preact_l2: float = 0.0,
+                 target_margin: float = 0.0) -> None:
         self.loss = HACLoss(actor, critic, q_bound=q_bound, gamma=gamma, clip_target=clip_target,
-                            action_l2=action_l2, action_bounds=action_bounds)
+                            action_l2=action_l2, action_bounds=action_bounds, preact_l2=preact_l2,
+                            target_margin=target_margin)
         self.actor_opt = torch.optim.Adam(actor.parameters(), lr=lr)
         self.critic_opt = torch.optim.Adam(critic.parameters(), lr=lr)
         self._actor, self._critic = actor.module, critic.module
@@ -186,7 +198,7 @@ class _Learner:
         self.keys = list(dict.fromkeys([*self.critic_keys, *(("next", k) for k in self.actor_keys),
                                         ("next", "reward"), ("next", "no_bootstrap")]))
         self._gamma = float(gamma)
-        self._low, self._high = (-float(q_bound), 0.0) if clip_target else (-float("inf"), float("inf"))
+        self._low, self._high = self.loss.target_bounds
 
     def update(self, batch: TensorDictBase) -> dict[str, float]:
         # HAC: the critic first, then the actor against the updated critic.
@@ -221,10 +233,13 @@ class _Learner:
         pred = self._critic(*[b[k] for k in self.critic_keys]).squeeze(-1)
         loss_value = distance_loss(pred, target.squeeze(-1), loss_function=self.loss.loss_function).mean()
         self._step(self.critic_opt, self._critic_params, loss_value)
-        action = self._actor(*inputs)
+        z = self._actor.preactivation(*inputs)
+        action = self._actor.squash(z, inputs[0])
         loss_actor = -self._critic(*inputs, action).mean()
         if self.loss.action_l2:
             loss_actor = loss_actor + self.loss.action_l2 * self.loss.action_penalty(action)
+        if self.loss.preact_l2:
+            loss_actor = loss_actor + self.loss.preact_l2 * self.loss.preact_penalty(z)
         self._step(self.actor_opt, self._actor_params, loss_actor)
         return torch.stack([loss_value.detach(), loss_actor.detach(), pred.detach().mean()])
 
@@ -303,7 +318,8 @@ class Trainer:
         self.learners = [
             _Learner(lvl.actor, lvl.critic, q_bound=lvl.q_bound, gamma=hc.gamma, lr=config.lr, clip_target=clip,
                      action_l2=config.action_l2 if i == 0 else 0.0,  # primitive actions only (HER's penalty)
-                     action_bounds=(lvl.action_low, lvl.action_high))
+                     action_bounds=(lvl.action_low, lvl.action_high),
+                     preact_l2=config.preact_l2, target_margin=config.target_margin)
             for i, lvl in enumerate(hierarchy.levels)
         ]
         top = hierarchy.levels[-1]

@@ -130,6 +130,64 @@ def test_action_l2_pulls_a_saturated_actor_back_where_the_critic_is_flat():
     assert all(p.grad is None or p.grad.abs().max() == 0 for p in lvl.actor.parameters())
 
 
+def test_preact_l2_adds_the_penalty_on_the_tanh_argument():
+    # The penalty is preact_l2 * mean over rows and dimensions of z ** 2, z = MLP(s, g), the
+    # tanh's argument, whatever the bounds.
+    torch.manual_seed(0)
+    lvl = Level(0, obs_dim=3, goal_dim=2, action_low=[-1, 0], action_high=[3, 4], horizon=5)
+    b = batch()
+    with torch.no_grad():
+        z = lvl.actor.module.net(torch.cat([b["observation"], b["goal"]], -1))
+        assert torch.allclose(torch.tanh(z) * 2 + torch.tensor([1.0, 2.0]), lvl.actor.module(b["observation"], b["goal"]))
+    plain, _ = HACLoss(lvl.actor, lvl.critic, q_bound=5).loss_actor(b)
+    penalised, _ = HACLoss(lvl.actor, lvl.critic, q_bound=5, preact_l2=0.3).loss_actor(b)
+    torch.testing.assert_close(penalised - plain, 0.3 * (z ** 2).mean())
+
+
+def test_preact_l2_pulls_back_a_saturated_actor_against_the_critic_where_action_l2_cannot():
+    # A critic that rises with the action (Q = sum(a) - 5: slope 1 per component) pushes a tanh
+    # actor to its upper bound. Through the tanh both the critic's pull and HER's penalty scale
+    # with tanh'(z), so a penalty weaker than the critic's slope never wins, at any saturation;
+    # the tanh-argument penalty's gradient 2 z does not shrink, and wins once z is large.
+    from tensordict.nn import TensorDictModule
+
+    class Rising(torch.nn.Module):
+        def forward(self, observation, goal, action):
+            return action.sum(-1, keepdim=True) - 5.0
+
+    torch.manual_seed(0)
+    lvl = Level(0, obs_dim=3, goal_dim=2, action_low=[-1, -1], action_high=[1, 1], horizon=5)
+    critic = TensorDictModule(Rising(), ["observation", "goal", "action"], ["state_action_value"])
+    with torch.no_grad():
+        lvl.actor.module.net[-1].bias.fill_(8.0)  # tanh'(8) = 4.5e-7: deep in the tail
+    start = {k: v.clone() for k, v in lvl.actor.state_dict().items()}
+    b = batch(n=32)
+
+    def train(**kw):
+        lvl.actor.load_state_dict(start)
+        loss = HACLoss(lvl.actor, critic, q_bound=5, **kw)
+        opt = torch.optim.Adam(lvl.actor.parameters(), lr=1e-2)
+        for _ in range(200):
+            opt.zero_grad()
+            loss.loss_actor(b)[0].backward()
+            opt.step()
+        return lvl.actor.module(b["observation"], b["goal"]).mean().item()
+
+    assert train(action_l2=0.5) > 0.999  # per component: -1 + 0.5 a < 0, outwards
+    assert train(preact_l2=0.3) < 0.9  # balance where sech(z) ** 2 = 0.3 z: z about 1.1
+
+
+def test_target_margin_keeps_clipped_targets_off_minus_H(level):
+    b = batch(reward=torch.full((6, 1), -7.0))  # below -H on purpose: every target at the floor
+    loss = HACLoss(level.actor, level.critic, q_bound=5, target_margin=0.1)
+    assert loss.target_bounds == (-4.5, 0.0)
+    assert (loss.target(b) == -4.5).all()  # -(1 - 0.1) * 5
+    b0 = batch(reward=torch.zeros(6, 1), nb=torch.ones(6, 1, dtype=torch.bool))
+    assert (loss.target(b0) == 0).all()  # the top of the range is unchanged
+    no_clip = HACLoss(level.actor, level.critic, q_bound=5, clip_target=False, target_margin=0.1)
+    assert no_clip.target_bounds == (-float("inf"), float("inf")) and (no_clip.target(b) < -7).all()
+
+
 def test_bad_input():
     lvl = Level(0, obs_dim=1, goal_dim=1, action_low=[-1], action_high=[1], horizon=2)
     with pytest.raises(ValueError, match="q_bound"):
@@ -138,5 +196,10 @@ def test_bad_input():
         HACLoss(lvl.actor, lvl.critic, q_bound=2, gamma=1.5)
     with pytest.raises(ValueError, match="action_l2"):
         HACLoss(lvl.actor, lvl.critic, q_bound=2, action_l2=-1.0)
+    with pytest.raises(ValueError, match="preact_l2"):
+        HACLoss(lvl.actor, lvl.critic, q_bound=2, preact_l2=-1.0)
+    for m in (-0.1, 1.0):
+        with pytest.raises(ValueError, match="target_margin"):
+            HACLoss(lvl.actor, lvl.critic, q_bound=2, target_margin=m)
     with pytest.raises(ValueError, match="horizon"):
         Level(0, obs_dim=1, goal_dim=1, action_low=[-1], action_high=[1], horizon=0)

@@ -130,6 +130,9 @@ def test_bad_config():
         TrainerConfig(batch_size=0).validate()
     with pytest.raises(ValueError, match="explore_reward must be 'current' or 'stored'"):
         TrainerConfig(explore_reward="later")
+    for name, value in (("preact_l2", -1.0), ("preact_l2", float("nan")), ("target_margin", 0.6)):
+        with pytest.raises(ValueError, match=name):
+            TrainerConfig(**{name: value})
 
 
 def test_exploration_metrics_logged(tmp_path):
@@ -163,9 +166,11 @@ def _level_batch(n, obs_dim, goal_dim, action_dim, seed=0):
     return TensorDict(td, [n])
 
 
-@pytest.mark.parametrize("explore_head, clip, action_l2", [(False, True, 0.0), (False, False, 0.0), (True, True, 0.0),
-                                                          (False, True, 0.5)])
-def test_one_fast_update_gives_the_hacloss_update(explore_head, clip, action_l2):
+@pytest.mark.parametrize("explore_head, clip, action_l2, preact_l2, margin", [
+    (False, True, 0.0, 0.0, 0.0), (False, False, 0.0, 0.0, 0.0), (True, True, 0.0, 0.0, 0.0),
+    (False, True, 0.5, 0.0, 0.0), (False, True, 0.0, 0.3, 0.0), (False, True, 0.5, 0.3, 0.2),
+    (True, True, 0.0, 0.3, 0.2)])
+def test_one_fast_update_gives_the_hacloss_update(explore_head, clip, action_l2, preact_l2, margin):
     # Same weights, batch and (non-trivial) Adam state: one update through each path.
     import copy
 
@@ -176,7 +181,7 @@ def test_one_fast_update_gives_the_hacloss_update(explore_head, clip, action_l2)
     lvl = Level(1, obs_dim=6, goal_dim=3, action_low=[-1, -2], action_high=[1, 2], horizon=3, explore=True)
     actor, critic = (lvl.explore_actor, lvl.explore_critic) if explore_head else (lvl.actor, lvl.critic)
     kw = dict(q_bound=3.0, gamma=0.98, lr=1e-2, clip_target=clip, action_l2=action_l2,
-              action_bounds=(lvl.action_low, lvl.action_high))
+              action_bounds=(lvl.action_low, lvl.action_high), preact_l2=preact_l2, target_margin=margin)
     ref = _Learner(actor, critic, **kw)
     for s in range(3):  # some Adam state first, through the reference path
         ref.update(_level_batch(64, 6, 0 if explore_head else 3, 2, seed=10 + s))
