@@ -56,6 +56,12 @@ GOAL_INPUT = "absolute"
 # is not solved").
 PENALTY_GOALS = ("goal", "also-subgoal")
 PENALTY_GOAL = "goal"
+# Heads of each level's pi_g critic, valued by their minimum. 1: HAC's single critic. 2: TD3's
+# clipped double-Q (Fujimoto et al. 2018). Why an option: on the slow-point spiral the top
+# level's critic fits its data (Q -1.3 on its hindsight-action rows, -38.5 on its penalty rows)
+# but rates its own greedy subgoals -0.3 from every state, and its TD target bootstraps from
+# that value, so the -1 per attempt never adds up (docs/results.md, "The top critic's bootstrap").
+CRITIC_HEADS = 1
 
 # How training episodes are collected. serial: HAC's loop, each episode acting with the actors
 # its predecessor's updates left. ahead: the next episode runs in a second process

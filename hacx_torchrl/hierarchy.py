@@ -64,6 +64,9 @@ class HierarchyConfig:
             row, reward -H, no bootstrap: proposing the goal itself from there is not reached
             either); skipped where the attempt passed within the goal threshold of it. On the
             top level the subgoal's end-goal coordinates are used. This project's option.
+        critic_heads: heads of each level's pi_g critic, valued by their minimum (per level or
+            one for all; HAC: 1; 2 is TD3's clipped double-Q against the optimism of a critic
+            that the actor climbs; this project's option). pi_e's critic keeps one.
         hidden: hidden layer sizes of every actor and critic (HAC: 3x64).
         gamma: discount (HAC: 0.98).
         q_bound: critic bound per level; ``None`` means H (HAC). A one-level agent
@@ -85,6 +88,7 @@ class HierarchyConfig:
     goal_input: str = D.GOAL_INPUT
     subgoal_range: Sequence[float | None] | None = None
     penalty_goals: str = D.PENALTY_GOAL
+    critic_heads: int | Sequence[int] = D.CRITIC_HEADS
     hidden: Sequence[int] = D.HIDDEN
     gamma: float = D.GAMMA
     q_bound: float | Sequence[float] | None = None
@@ -112,6 +116,9 @@ class HierarchyConfig:
         for kind in self.per_level("exploration"):
             if kind not in _KINDS:
                 raise ValueError(f"HierarchyConfig.exploration: allowed values are {_KINDS}, got {kind!r}")
+        for n in self.per_level("critic_heads"):
+            if not _is_int(n) or n < 1:
+                raise ValueError(f"HierarchyConfig.critic_heads must be an int >= 1 per level, got {self.critic_heads!r}")
         kinds = self.per_level("exploration")
         if "rnd" in kinds[:-1]:
             raise ValueError("HierarchyConfig.exploration: 'rnd' (pi_e) is supported on the top level only")
@@ -262,6 +269,7 @@ class Hierarchy(TensorDictModuleBase):
                     q_bound=q_bound,
                     explore=kinds[i] == "rnd",
                     explore_critic=config.explore_critic,
+                    critic_heads=config.per_level("critic_heads")[i],
                     input_scale=scale,
                     goal_projection=proj.get("end_goal" if i == k - 1 else "subgoal"),
                     action_projection=proj.get("subgoal") if i > 0 else None,

@@ -9,6 +9,7 @@ from tensordict import TensorDictBase
 from tensordict.nn import TensorDictModule
 from tensordict.utils import NestedKey
 from torchrl.objectives import DDPGLoss, ValueEstimators
+from torchrl.objectives.utils import distance_loss
 from torchrl.objectives.value import TD0Estimator
 
 __all__ = ["HACLoss"]
@@ -123,6 +124,7 @@ class HACLoss(DDPGLoss):
             raise ValueError(f"HACLoss: gamma must be in [0, 1], got {gamma}")
         self.q_bound, self.clip_target = float(q_bound), bool(clip_target)
         self.target_margin = float(target_margin)
+        self.heads = int(getattr(value_network.module, "heads", 1))
         super().__init__(
             actor_network,
             value_network,
@@ -140,6 +142,23 @@ class HACLoss(DDPGLoss):
     def action_penalty(self, action: torch.Tensor) -> torch.Tensor:
         """HER's action penalty of a batch of actions: ``mean(((a - centre) / half_range) ** 2)``."""
         return ((action - self.action_centre) / self.action_half_range).pow(2).mean()
+
+    def loss_value(self, tensordict: TensorDictBase) -> tuple[torch.Tensor, dict]:
+        """DDPG's critic loss; a critic with several heads (``BoundedCritic(heads=)``) regresses each
+        head on the same target (their minimum's target) and sums the heads' losses (TD3's)."""
+        if self.heads == 1:
+            return super().loss_value(tensordict)
+        weights = self._maybe_get_priority_weight(tensordict)
+        td = tensordict.select(*self.value_network.in_keys, strict=False).detach()
+        with self.value_network_params.to_module(self.value_network, preserve_module_state=False):
+            heads = self.value_network.module.head_values(*(td.get(k) for k in self.value_network.in_keys))
+        target = self.value_estimator.value_estimate(tensordict, target_params=self._cached_target_params).squeeze(-1)
+        loss = distance_loss(heads, target.unsqueeze(-1).expand_as(heads), loss_function=self.loss_function).sum(-1)
+        pred, target = heads.detach().amin(-1), target.detach()
+        td_error = (pred - target).pow(2)
+        tensordict.set(self.tensor_keys.priority, td_error, inplace=True)
+        loss = self._reduce_loss(loss, tensordict=tensordict, weights=weights)
+        return loss, {"pred_value": pred, "target_value": target, "td_error": td_error}
 
     @staticmethod
     def preact_penalty(z: torch.Tensor) -> torch.Tensor:

@@ -136,6 +136,8 @@ class RunConfig:
     penalty_goals: str = _field(D.PENALTY_GOAL, "the goals of a subgoal-test penalty row: goal (HAC's: the level's "
                                 "goal) or also-subgoal (also a row whose goal is the missed subgoal itself)",
                                 choices=D.PENALTY_GOALS)
+    critic_heads: int = _field(D.CRITIC_HEADS, "heads of every level's critic, valued by their minimum (1: HAC's; "
+                               "2: TD3's clipped double-Q); pi_e's critic keeps one", low=1, high=8)
     collect: str = _field(D.COLLECT, "serial (HAC's: collect an episode, then learn from it) or ahead (the next "
                           "episode is collected in a second process while this one's updates run, with the actors "
                           "from before them: a one-episode policy lag, for a second core)", choices=D.COLLECTS)

@@ -230,8 +230,13 @@ class _Learner:
             target = (b["next", "reward"] + self._gamma * (~b["next", "no_bootstrap"]) * next_q).clamp(
                 self._low, self._high
             )
-        pred = self._critic(*[b[k] for k in self.critic_keys]).squeeze(-1)
-        loss_value = distance_loss(pred, target.squeeze(-1), loss_function=self.loss.loss_function).mean()
+        if self.loss.heads == 1:
+            pred = self._critic(*[b[k] for k in self.critic_keys]).squeeze(-1)
+            loss_value = distance_loss(pred, target.squeeze(-1), loss_function=self.loss.loss_function).mean()
+        else:  # each head on the same target, the heads' losses summed (HACLoss.loss_value)
+            heads = self._critic.head_values(*[b[k] for k in self.critic_keys])
+            loss_value = distance_loss(heads, target.expand_as(heads), loss_function=self.loss.loss_function)
+            loss_value, pred = loss_value.sum(-1).mean(), heads.amin(-1)
         self._step(self.critic_opt, self._critic_params, loss_value)
         z = self._actor.preactivation(*inputs)
         action = self._actor.squash(z, inputs[0])

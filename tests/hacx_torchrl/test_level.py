@@ -211,6 +211,8 @@ def test_hierarchy_forward_is_greedy_top_down():
         (dict(subgoal_range=[1.0]), "subgoal_range"),  # 3 levels: 2 values (levels 1 and 2)
         (dict(subgoal_range=[1.0, 0.0]), "subgoal_range"),
         (dict(subgoal_range=4.0), "subgoal_range"),
+        (dict(critic_heads=0), "critic_heads"),
+        (dict(critic_heads=[2, 2]), "critic_heads"),
     ],
 )
 def test_config_errors_name_the_field(kwargs, field):
@@ -243,3 +245,25 @@ def test_a_sigmoid_critic_at_its_floor_passes_no_gradient_and_a_linear_one_does(
     assert g_sig.norm() < 1e-4 * g_lin.norm() and g_lin.norm() > 0
     with pytest.raises(ValueError, match="output"):
         BoundedCritic(obs_dim=4, goal_dim=0, action_dim=2, q_bound=10, output="tanh")
+
+
+def test_a_critic_with_two_heads_is_valued_by_their_minimum():
+    from hacx_torchrl.level import BoundedCritic
+
+    torch.manual_seed(0)
+    one = BoundedCritic(obs_dim=4, goal_dim=2, action_dim=2, q_bound=10)
+    two = BoundedCritic(obs_dim=4, goal_dim=2, action_dim=2, q_bound=10, heads=2)
+    assert set(one.state_dict()) == {k for k in two.state_dict() if not k.startswith("twins.")}  # HAC's keys kept
+    with torch.no_grad():
+        list(two.twins[0].modules())[-1].bias.add_(torch.tensor([3.0]))  # second head lower: its sigmoid nearer 1
+    obs, goal, act = torch.randn(8, 4), torch.randn(8, 2), torch.randn(8, 2)
+    heads = two.head_values(obs, goal, act)
+    first = -10 * torch.sigmoid(two.net(torch.cat([obs, goal, act], -1)) + two.q_offset)
+    assert heads.shape == (8, 2) and torch.allclose(heads[:, :1], first)
+    assert torch.equal(two(obs, goal, act), heads.amin(-1, keepdim=True)) and (heads[:, 1] < heads[:, 0]).all()
+    lvl = HierarchyConfig(levels=2, critic_heads=[1, 2])
+    agent = Hierarchy(lvl, line_spec())
+    assert [level.critic.module.heads for level in agent.levels] == [1, 2]
+    for bad in (0, 1.5, True):
+        with pytest.raises(ValueError, match="heads"):
+            BoundedCritic(obs_dim=4, goal_dim=2, action_dim=2, q_bound=10, heads=bad)

@@ -188,6 +188,27 @@ def test_target_margin_keeps_clipped_targets_off_minus_H(level):
     assert no_clip.target_bounds == (-float("inf"), float("inf")) and (no_clip.target(b) < -7).all()
 
 
+def test_two_heads_regress_each_on_the_target_of_their_minimum():
+    # Target r + gamma * min(Q1, Q2)(s', pi(s')); the loss is the sum over heads of each
+    # head's MSE to that target, so both heads learn (TD3's clipped double-Q).
+    torch.manual_seed(0)
+    lvl = Level(1, obs_dim=3, goal_dim=2, action_low=[-1, -1], action_high=[1, 1], horizon=5, critic_heads=2)
+    critic = lvl.critic.module
+    b = batch(n=8)
+    with torch.no_grad():
+        a_next = lvl.actor.module(b["next", "observation"], b["next", "goal"])
+        q_next = critic.head_values(b["next", "observation"], b["next", "goal"], a_next).amin(-1)
+        target = (-1 + 0.98 * q_next).clamp(-5, 0)
+        heads = critic.head_values(b["observation"], b["goal"], b["action"])
+    loss = HACLoss(lvl.actor, lvl.critic, q_bound=5)
+    torch.testing.assert_close(loss.target(b), target)
+    value, meta = loss.loss_value(b)
+    torch.testing.assert_close(value, ((heads - target[:, None]) ** 2).mean(0).sum())
+    torch.testing.assert_close(meta["pred_value"], heads.amin(-1))
+    value.backward()
+    assert all(p.grad is not None and p.grad.abs().sum() > 0 for p in critic.parameters())  # every head
+
+
 def test_bad_input():
     lvl = Level(0, obs_dim=1, goal_dim=1, action_low=[-1], action_high=[1], horizon=2)
     with pytest.raises(ValueError, match="q_bound"):

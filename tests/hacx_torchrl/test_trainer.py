@@ -166,11 +166,11 @@ def _level_batch(n, obs_dim, goal_dim, action_dim, seed=0):
     return TensorDict(td, [n])
 
 
-@pytest.mark.parametrize("explore_head, clip, action_l2, preact_l2, margin", [
-    (False, True, 0.0, 0.0, 0.0), (False, False, 0.0, 0.0, 0.0), (True, True, 0.0, 0.0, 0.0),
-    (False, True, 0.5, 0.0, 0.0), (False, True, 0.0, 0.3, 0.0), (False, True, 0.5, 0.3, 0.2),
-    (True, True, 0.0, 0.3, 0.2)])
-def test_one_fast_update_gives_the_hacloss_update(explore_head, clip, action_l2, preact_l2, margin):
+@pytest.mark.parametrize("explore_head, clip, action_l2, preact_l2, margin, heads", [
+    (False, True, 0.0, 0.0, 0.0, 1), (False, False, 0.0, 0.0, 0.0, 1), (True, True, 0.0, 0.0, 0.0, 1),
+    (False, True, 0.5, 0.0, 0.0, 1), (False, True, 0.0, 0.3, 0.0, 1), (False, True, 0.5, 0.3, 0.2, 1),
+    (True, True, 0.0, 0.3, 0.2, 1), (False, True, 0.0, 0.0, 0.0, 2), (False, False, 0.5, 0.3, 0.2, 2)])
+def test_one_fast_update_gives_the_hacloss_update(explore_head, clip, action_l2, preact_l2, margin, heads):
     # Same weights, batch and (non-trivial) Adam state: one update through each path.
     import copy
 
@@ -178,7 +178,8 @@ def test_one_fast_update_gives_the_hacloss_update(explore_head, clip, action_l2,
     from hacx_torchrl.trainer import _Learner
 
     torch.manual_seed(0)
-    lvl = Level(1, obs_dim=6, goal_dim=3, action_low=[-1, -2], action_high=[1, 2], horizon=3, explore=True)
+    lvl = Level(1, obs_dim=6, goal_dim=3, action_low=[-1, -2], action_high=[1, 2], horizon=3, explore=True,
+                critic_heads=heads)
     actor, critic = (lvl.explore_actor, lvl.explore_critic) if explore_head else (lvl.actor, lvl.critic)
     kw = dict(q_bound=3.0, gamma=0.98, lr=1e-2, clip_target=clip, action_l2=action_l2,
               action_bounds=(lvl.action_low, lvl.action_high), preact_l2=preact_l2, target_margin=margin)
