@@ -28,7 +28,7 @@ __all__ = ["level_goal_space", "hindsight_goal_stats", "actor_saturation", "q_ac
            "walking_speed", "path_reach", "visited_frontier", "subgoal_distance",
            "subgoal_walls", "critic_saturation", "novelty_coverage", "heading_by_position", "direction_reach",
            "attempt_novelty", "corridor_subgoals", "waypoint_reach", "explore_rows",
-           "explore_subgoals"]
+           "explore_subgoals", "bootstrap_rows"]
 
 
 def _check_index(agent: Hierarchy, index: int) -> None:
@@ -123,6 +123,44 @@ def critic_saturation(agent: Hierarchy, index: int, batch: TensorDictBase, *, bo
         return {"saturated": float("nan"), "z_median": float("nan")}
     z = critic.logits(*_inputs(batch, explore), batch.get("action")).squeeze(-1)
     return {"saturated": float((z.abs() > bound).float().mean()), "z_median": float(z.median())}
+
+
+@torch.no_grad()
+def bootstrap_rows(agent: Hierarchy, index: int, batch: TensorDictBase) -> list[dict]:
+    """Level ``index``'s critic on its replay rows, per transition type: does it climb above its data?
+
+    Per type present in ``batch`` (a level's rows): ``rows``; the mean ``reward`` and
+    ``no_bootstrap`` share; the critic's mean Q at the stored action (``q_data``) and at the
+    actor's greedy action from the same state and goal (``q_greedy``); over the rows that
+    bootstrap, the mean of ``Q(s', g', pi(s', g'))`` (``q_next``, NaN if none); and the mean TD
+    target ``clip(r + gamma (1 - no_bootstrap) Q(s', g', pi(s', g')), -H, 0)`` (HAC's clip).
+    ``q_greedy`` far above ``q_data`` on rows whose targets the critic fits is an actor on an
+    optimistic bump of its critic; when ``q_next`` sits there too, the target inherits it.
+    """
+    _check_index(agent, index)
+    level = agent.levels[index]
+    actor, critic = level.actor.module, level.critic.module
+    obs, goal, action = batch.get("observation"), batch.get("goal"), batch.get("action")
+    nobs, ngoal = batch.get(("next", "observation")), batch.get(("next", "goal"))
+    reward = batch.get(("next", "reward")).reshape(-1)
+    cut = batch.get(("next", "no_bootstrap")).reshape(-1)
+    q_data = critic(obs, goal, action).reshape(-1)
+    q_greedy = critic(obs, goal, actor(obs, goal)).reshape(-1)
+    q_next = critic(nobs, ngoal, actor(nobs, ngoal)).reshape(-1)
+    target = (reward + agent.config.gamma * (~cut) * q_next).clamp(-level.q_bound, 0.0)
+    kinds = batch.get("transition_type").reshape(-1)
+    out = []
+    for kind in TransitionType:
+        m = kinds == int(kind)
+        if not bool(m.any()):
+            continue
+        boot = m & ~cut
+        out.append({"type": kind.name.lower(), "rows": int(m.sum()), "reward": float(reward[m].mean()),
+                    "no_bootstrap": float(cut[m].float().mean()), "q_data": float(q_data[m].mean()),
+                    "q_greedy": float(q_greedy[m].mean()),
+                    "q_next": float(q_next[boot].mean()) if bool(boot.any()) else float("nan"),
+                    "target": float(target[m].mean())})
+    return out
 
 
 def _greedy_subgoals(agent: Hierarchy, index: int, batch: TensorDictBase, caller: str) -> tuple[np.ndarray, ...]:

@@ -36,7 +36,7 @@ import numpy as np
 
 import torch
 
-from hacx_torchrl.diagnostics import (actor_saturation, attempt_novelty, corridor_subgoals, critic_saturation,
+from hacx_torchrl.diagnostics import (actor_saturation, attempt_novelty, bootstrap_rows, corridor_subgoals, critic_saturation,
                                       direction_reach, explore_rows, explore_subgoals, greedy_reach,
                                       heading_by_position,
                                       hindsight_goal_stats, path_reach,
@@ -75,6 +75,9 @@ if __name__ == "__main__":
     p.add_argument("--explore", action="store_true",
                    help="HACx in a maze (point walker): where pi_e's rows end along the corridor and how many count as "
                         "new now and when stored, then pi_e's subgoals and critic every 10 m of corridor; then stop")
+    p.add_argument("--bootstrap", action="store_true",
+                   help="per level and transition type: the critic at the stored action, at the actor's own and at "
+                        "the next state's (what the TD target bootstraps from), against the targets; then stop")
     p.add_argument("--far", type=float, default=10.0, help="--rnd-maps: distance (m) beyond which a cell counts as far from the visits (default: 10)")
     args = p.parse_args()
     if args.samples < 1 or args.trials < 1 or args.goals < 1:
@@ -107,6 +110,18 @@ if __name__ == "__main__":
         if given and layout is None:
             p.error(f"{flag}: the run's task has no layout (a hacx_envs navigation task)")
     print(f"{args.run}: episode {trainer.episode}")
+    if args.bootstrap:
+        print(f"per level, {args.samples} replay rows at most: Q at the stored action, at the greedy action, at the next "
+              "state's greedy action (rows that bootstrap), and the clipped TD target")
+        print("level  type               rows  reward  no bootstrap  Q stored  Q greedy  Q next greedy  target")
+        for i, rb in enumerate(trainer.buffers):
+            if len(rb) == 0:
+                print(f"{i:5d}  empty")
+                continue
+            for r in bootstrap_rows(agent, i, rb.sample(min(len(rb), args.samples))):
+                print(f"{i:5d}  {r['type']:16s}  {r['rows']:6d}  {r['reward']:6.2f}  {r['no_bootstrap']:12.2f}  "
+                      f"{r['q_data']:8.2f}  {r['q_greedy']:8.2f}  {r['q_next']:13.2f}  {r['target']:6.2f}")
+        raise SystemExit(0)
     if args.heading_radii:
         if agent.levels[0].action_dim != 2:
             p.error("--heading-radii: needs the point walker (level 0's action is a 2-d force)")

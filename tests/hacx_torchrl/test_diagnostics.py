@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 import pytest
 import torch
@@ -11,7 +13,7 @@ import hacx_envs
 from hacx_envs import layouts
 from hacx_torchrl import GoalEnv, Hierarchy, HierarchyConfig, TransitionType, level_key, preset
 from hacx_torchrl import HierarchicalCollector
-from hacx_torchrl.diagnostics import (actor_saturation, attempt_novelty, critic_saturation, direction_reach, greedy_reach,
+from hacx_torchrl.diagnostics import (actor_saturation, bootstrap_rows, attempt_novelty, critic_saturation, direction_reach, greedy_reach,
                                       corridor_subgoals, explore_rows, explore_subgoals, heading_by_position,
                                       hindsight_goal_stats, novelty_coverage,
                                       path_reach,
@@ -425,3 +427,33 @@ def test_explore_subgoals_reads_pi_es_subgoals_and_critic_along_the_corridor(mon
     hac = Hierarchy(preset("hac", levels=2, horizon=5), env.hierarchy_spec)
     with pytest.raises(ValueError, match="no exploration head"):
         explore_subgoals(hac, layout)
+
+
+def test_bootstrap_rows_reads_q_at_the_stored_the_greedy_and_the_next_greedy_action():
+    # Level 1 on the line, H = 3: Q = -3 * sigmoid(2 a + q_offset) (action-only critic), and a
+    # constant actor a = tanh(1) (bounds [-10, 10] on the line: a = 10 tanh(1)).
+    agent = line_agent()
+    level = agent.levels[1]
+    constant_actor(level, 1.0)
+    critic = level.critic.module
+    critic.net = torch.nn.Linear(3, 1)  # inputs (s, g, a)
+    with torch.no_grad():
+        critic.net.weight.copy_(torch.tensor([[0.0, 0.0, 2.0]]))
+        critic.net.bias.zero_()
+    q = lambda a: -3.0 * torch.sigmoid(torch.tensor(2.0 * a + critic.q_offset)).item()  # noqa: E731
+    greedy = 10.0 * math.tanh(1.0)
+    col = lambda v: torch.tensor(v, dtype=torch.float32).reshape(-1, 1)  # noqa: E731
+    batch = TensorDict({
+        "observation": col([0, 1, 2]), "goal": col([5, 5, 1]), "action": col([-1.0, 0.5, 2.0]),
+        "transition_type": torch.tensor([HA, HA, int(TransitionType.SUBGOAL_TEST)]),
+        "next": {"observation": col([1, 2, 3]), "goal": col([5, 5, 1]), "reward": col([-1, -1, -3]),
+                 "no_bootstrap": torch.tensor([[False], [False], [True]])}}, [3])
+    out = {r["type"]: r for r in bootstrap_rows(agent, 1, batch)}
+    assert set(out) == {"hindsight_action", "subgoal_test"}
+    ha, st = out["hindsight_action"], out["subgoal_test"]
+    assert ha["rows"] == 2 and st["rows"] == 1 and ha["no_bootstrap"] == 0 and st["no_bootstrap"] == 1
+    assert ha["q_data"] == pytest.approx((q(-1.0) + q(0.5)) / 2, abs=1e-6)
+    assert ha["q_greedy"] == pytest.approx(q(greedy), abs=1e-6) == st["q_greedy"]
+    assert ha["q_next"] == pytest.approx(q(greedy), abs=1e-6) and np.isnan(st["q_next"])
+    assert ha["target"] == pytest.approx(max(-1 + 0.98 * q(greedy), -3.0), abs=1e-6)
+    assert st["target"] == -3.0 and st["reward"] == -3.0

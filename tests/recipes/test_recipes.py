@@ -71,6 +71,11 @@ def test_each_recipe_runs_a_tiny_budget(tmp_path, task):
         assert wp.returncode == 0, wp.stderr[-2000:]
         rows = wp.stdout.splitlines()[3:]  # run line, two header lines, then one row per S
         assert [r.split()[0] for r in rows] == ["0", "2"] and 0 <= float(rows[1].split()[1]) <= 1, wp.stdout
+        boot = run("diagnose.py", str(tmp_path / "run"), "--bootstrap", "--samples", "64")
+        assert boot.returncode == 0, boot.stderr[-2000:]
+        rows = [r.split() for r in boot.stdout.splitlines()[3:]]  # run line, two header lines, then level x type
+        assert {r[0] for r in rows} == {"0", "1"} and ["0", "hindsight_action"] in [r[:2] for r in rows], boot.stdout
+        assert all(-5.0 <= float(r[-1]) <= 0.0 for r in rows)  # targets clipped to [-H, 0] (H = 5 in TINY)
         bad = run("diagnose.py", str(tmp_path / "run"), "--path-distances", "-1")
         assert bad.returncode == 2 and "--path-distances must be finite numbers >= 0" in bad.stderr
 
