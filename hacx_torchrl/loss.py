@@ -38,6 +38,9 @@ class HACLoss(DDPGLoss):
     - bootstrapping is cut by a dedicated ``("next", "no_bootstrap")`` flag set on
       goal-reached and subgoal-test-penalty transitions. It is kept apart from the
       episode's ``done``/``terminated`` flags: running out of time is never terminal.
+    - a critic with several heads (:class:`~hacx_torchrl.level.BoundedCritic` ``heads=``, valued
+      by their minimum) has each head regressed on that minimum's target, the heads' losses
+      summed (TD3's clipped double-Q, without its target networks).
 
     Args:
         actor_network: a level's actor (reads observation[, goal], writes ``"action"``).
