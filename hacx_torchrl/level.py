@@ -232,7 +232,6 @@ class BoundedCritic(nn.Module):
         self.net = _mlp(obs_dim + goal_dim + action_dim, 1, hidden)
         # heads beyond the first; absent with one head, so HAC's critic keeps its state_dict
         self.twins = nn.ModuleList([_mlp(obs_dim + goal_dim + action_dim, 1, hidden) for _ in range(heads - 1)])
-        self.heads = heads
         _input_scale(self, obs_dim + goal_dim + action_dim, input_scale)
         _projection(self, "goal_proj", obs_dim, goal_dim, goal_projection)
         _projection(self, "action_proj", obs_dim, action_dim, action_projection)
@@ -245,6 +244,10 @@ class BoundedCritic(nn.Module):
         action = _relative(action, observation, self.action_proj, self.action_proj_offset)
         x = torch.cat([observation, *goal, action], -1)
         return x if self.in_scale is None else x / self.in_scale
+
+    @property
+    def heads(self) -> int:
+        return 1 + len(self.twins)
 
     def logits(self, observation: torch.Tensor, *inputs: torch.Tensor) -> torch.Tensor:
         """The first head's sigmoid argument ``MLP(...) + q_offset`` (where a saturated critic shows; sigmoid output only)."""

@@ -130,10 +130,10 @@ class TrainerConfig:
             v = getattr(self, name)
             if not _is_real(v) or not math.isfinite(v) or v <= 0:
                 bad(name, "a finite number > 0")
-        if not _is_real(self.action_l2) or not math.isfinite(self.action_l2) or self.action_l2 < 0:
-            bad("action_l2", "a finite number >= 0")
-        if not _is_real(self.preact_l2) or not math.isfinite(self.preact_l2) or self.preact_l2 < 0:
-            bad("preact_l2", "a finite number >= 0")
+        for name in ("action_l2", "preact_l2"):
+            v = getattr(self, name)
+            if not _is_real(v) or not math.isfinite(v) or v < 0:
+                bad(name, "a finite number >= 0")
         if not _is_real(self.target_margin) or not 0 <= self.target_margin <= 0.5:
             bad("target_margin", "a number in [0, 0.5]")
         if not _is_real(self.explore_new_share) or not 0 <= self.explore_new_share <= 1:
@@ -230,13 +230,10 @@ class _Learner:
             target = (b["next", "reward"] + self._gamma * (~b["next", "no_bootstrap"]) * next_q).clamp(
                 self._low, self._high
             )
-        if self.loss.heads == 1:
-            pred = self._critic(*[b[k] for k in self.critic_keys]).squeeze(-1)
-            loss_value = distance_loss(pred, target.squeeze(-1), loss_function=self.loss.loss_function).mean()
-        else:  # each head on the same target, the heads' losses summed (HACLoss.loss_value)
-            heads = self._critic.head_values(*[b[k] for k in self.critic_keys])
-            loss_value = distance_loss(heads, target.expand_as(heads), loss_function=self.loss.loss_function)
-            loss_value, pred = loss_value.sum(-1).mean(), heads.amin(-1)
+        # each head on the same target, the heads' losses summed (HACLoss.loss_value); one head: HAC's
+        heads = self._critic.head_values(*[b[k] for k in self.critic_keys])
+        loss_value = distance_loss(heads, target.expand_as(heads), loss_function=self.loss.loss_function)
+        loss_value, pred = loss_value.sum(-1).mean(), heads.amin(-1)
         self._step(self.critic_opt, self._critic_params, loss_value)
         z = self._actor.preactivation(*inputs)
         action = self._actor.squash(z, inputs[0])
