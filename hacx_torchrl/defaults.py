@@ -62,6 +62,13 @@ PENALTY_GOAL = "goal"
 # but rates its own greedy subgoals -0.3 from every state, and its TD target bootstraps from
 # that value, so the -1 per attempt never adds up (docs/results.md, "The top critic's bootstrap").
 CRITIC_HEADS = 1
+# Candidate subgoals per row that train the top level's actor (not pi_e's) towards its
+# critic's best (HACLoss actor_search). 0: HAC's DDPG actor alone. Why an option:
+# with two critic heads the slow-point spiral's top actor proposes subgoals its critic rates
+# -4 to -5.4 where the critic's best corridor cell is rated -1.7 to -3.2, 25-75 % of them in
+# walls: DDPG's gradient does not find its critic's maximum (docs/results.md, "The top
+# critic's bootstrap").
+ACTOR_SEARCH = 0
 
 # How training episodes are collected. serial: HAC's loop, each episode acting with the actors
 # its predecessor's updates left. ahead: the next episode runs in a second process

@@ -138,6 +138,13 @@ class GoalActor(nn.Module):
         centre = observation @ self.range_proj + self.range_proj_offset
         return torch.clamp(centre + torch.tanh(z) * self.half_range, self.low, self.high)
 
+    def box(self, observation: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        """``(low, high)`` of the actions the actor can take at ``observation`` (its box, clipped to the bounds)."""
+        if self.range_proj is None:
+            return self.low.expand(*observation.shape[:-1], -1), self.high.expand(*observation.shape[:-1], -1)
+        centre = observation @ self.range_proj + self.range_proj_offset
+        return (torch.maximum(centre - self.half_range, self.low), torch.minimum(centre + self.half_range, self.high))
+
     @property
     def action_range(self) -> tuple[np.ndarray, np.ndarray, np.ndarray] | None:
         """``(P, c, r)`` as float64 arrays (see the class docstring), or None: the whole ``[low, high]``."""

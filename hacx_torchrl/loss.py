@@ -68,6 +68,14 @@ class HACLoss(DDPGLoss):
             ``[-(1 - m) * q_bound, 0]`` (HAC: 0). A sigmoid critic regressed to exactly
             ``-q_bound`` drives its logit without bound; with a margin it stops at
             ``ln((1 - m) / m)`` (4.6 for 0.01). Ignored with ``clip_target=False``.
+        actor_search: a number ``n`` of candidate actions (HAC: 0, none). Per row, ``n`` actions
+            drawn uniformly in the actor's box are rated by the critic; where the best of them
+            beats the actor's own action, that row's actor loss is
+            ``search_weight * |(a - a_best) / half_range| ** 2`` (summed over dimensions) in place
+            of DDPG's ``-Q``. DDPG's gradient climbs the critic from where the actor is and stays
+            on a local maximum; this moves the actor to the critic's best region when that lies
+            elsewhere (:meth:`search_objective`; this project's, docs/algorithm.md).
+        search_weight: the weight of that pull (default 1.0).
 
     Examples:
         >>> import torch
@@ -114,6 +122,8 @@ class HACLoss(DDPGLoss):
         action_bounds: tuple | None = None,
         preact_l2: float = 0.0,
         target_margin: float = 0.0,
+        actor_search: int = 0,
+        search_weight: float = 1.0,
     ) -> None:
         if q_bound <= 0:
             raise ValueError(f"HACLoss: q_bound must be > 0, got {q_bound}")
@@ -123,6 +133,10 @@ class HACLoss(DDPGLoss):
             raise ValueError(f"HACLoss: preact_l2 must be >= 0, got {preact_l2}")
         if not 0 <= target_margin < 1:
             raise ValueError(f"HACLoss: target_margin must be in [0, 1), got {target_margin}")
+        if isinstance(actor_search, bool) or not isinstance(actor_search, int) or actor_search < 0:
+            raise ValueError(f"HACLoss: actor_search must be an int >= 0, got {actor_search!r}")
+        if not search_weight >= 0:
+            raise ValueError(f"HACLoss: search_weight must be >= 0, got {search_weight}")
         if not 0 <= gamma <= 1:
             raise ValueError(f"HACLoss: gamma must be in [0, 1], got {gamma}")
         self.q_bound, self.clip_target = float(q_bound), bool(clip_target)
@@ -137,6 +151,7 @@ class HACLoss(DDPGLoss):
         )
         self.make_value_estimator(ValueEstimators.TD0, gamma=gamma)
         self.action_l2, self.preact_l2 = float(action_l2), float(preact_l2)
+        self.actor_search, self.search_weight = actor_search, float(search_weight)
         low, high = (-1.0, 1.0) if action_bounds is None else action_bounds
         low, high = torch.as_tensor(low, dtype=torch.float32), torch.as_tensor(high, dtype=torch.float32)
         self.register_buffer("action_centre", (high + low) / 2)
@@ -168,16 +183,42 @@ class HACLoss(DDPGLoss):
         """The tanh-argument penalty of a batch of pre-activations: ``mean(z ** 2)``."""
         return z.pow(2).mean()
 
+    def search_objective(self, actor, critic, inputs: list[torch.Tensor], action: torch.Tensor) -> torch.Tensor:
+        """The actor's loss with ``actor_search`` candidates, ``action`` being ``actor``'s own
+        (with gradients) at ``inputs`` (its input tensors): per row, DDPG's ``-Q(s, g, a)``,
+        or, where the critic's best of ``actor_search`` uniform candidates in the actor's box
+        beats ``a``, ``search_weight * |(a - a_best) / half_range| ** 2``; averaged over rows.
+        ``actor`` and ``critic`` are the plain modules (``GoalActor``, ``BoundedCritic``); only
+        ``action`` carries gradients into it. Draws the candidates with one ``torch.rand``.
+        """
+        n, (rows, dim) = self.actor_search, action.shape
+        with torch.no_grad():
+            flat = [x.repeat(n, 1) for x in inputs]  # candidate-major: row i of candidate k at k * rows + i
+            low, high = actor.box(flat[0])
+            candidates = low + torch.rand(n * rows, dim, device=action.device) * (high - low)
+            q_best, k = critic(*flat, candidates).reshape(n, rows).max(0)
+            best = candidates.reshape(n, rows, dim)[k, torch.arange(rows, device=action.device)]
+        q = critic(*inputs, action).squeeze(-1)
+        pull = self.search_weight * ((action - best) / actor.half_range).pow(2).sum(-1)
+        return torch.where(q_best > q.detach(), pull, -q).mean()
+
     def loss_actor(self, tensordict: TensorDictBase) -> tuple[torch.Tensor, dict]:
-        loss, metadata = super().loss_actor(tensordict)
+        td = tensordict.select(*self.actor_in_keys, strict=False).detach()
+        inputs = [td.get(k) for k in self.actor_network.in_keys]
+        if self.actor_search:
+            with self.actor_network_params.to_module(self.actor_network), \
+                    self._cached_detached_value_params.to_module(self.value_network):
+                actor = self.actor_network.module
+                loss, metadata = self.search_objective(actor, self.value_network.module, inputs, actor(*inputs)), {}
+        else:
+            loss, metadata = super().loss_actor(tensordict)
         if self.action_l2 or self.preact_l2:  # the actor's output again, with gradients (DDPGLoss keeps neither)
-            td = tensordict.select(*self.actor_in_keys, strict=False).detach()
             with self.actor_network_params.to_module(self.actor_network):
                 if self.action_l2:
                     action = self.actor_network(td).get(self.actor_network.out_keys[0])
                     loss = loss + self.action_l2 * self.action_penalty(action)
                 if self.preact_l2:
-                    z = self.actor_network.module.preactivation(*(td.get(k) for k in self.actor_network.in_keys))
+                    z = self.actor_network.module.preactivation(*inputs)
                     loss = loss + self.preact_l2 * self.preact_penalty(z)
         return loss, metadata
 

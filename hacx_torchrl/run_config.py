@@ -138,6 +138,9 @@ class RunConfig:
                                 choices=D.PENALTY_GOALS)
     critic_heads: int = _field(D.CRITIC_HEADS, "heads of every level's critic, valued by their minimum (1: HAC's; "
                                "2: TD3's clipped double-Q); pi_e's critic keeps one", low=1, high=8)
+    actor_search: int = _field(D.ACTOR_SEARCH, "candidate subgoals per row, drawn in the top level's box and rated by "
+                               "its critic, that pull its actor towards the best one where it beats the actor's own "
+                               "(0: HAC's DDPG actor alone); not pi_e's", low=0, high=1024)
     collect: str = _field(D.COLLECT, "serial (HAC's: collect an episode, then learn from it) or ahead (the next "
                           "episode is collected in a second process while this one's updates run, with the actors "
                           "from before them: a one-episode policy lag, for a second core)", choices=D.COLLECTS)

@@ -51,6 +51,10 @@ class TrainerConfig:
             (:class:`~hacx_torchrl.HACLoss`'s ``preact_l2``; not pi_e's); HAC: 0 (none).
         target_margin: every level's clipped TD targets lie in ``[-(1 - m) H, 0]``
             (:class:`~hacx_torchrl.HACLoss`'s ``target_margin``; not pi_e's); HAC: 0.
+        actor_search: candidate subgoals per row pulling the top level's pi_g actor (not pi_e's)
+            towards its critic's best (:class:`~hacx_torchrl.HACLoss`'s ``actor_search``); HAC: 0
+            (none). The top level only: its box is the widest, and n candidates cost n critic
+            forwards per row (docs/algorithm.md).
         min_buffer: a level learns only once its buffer holds more than this (HAC: 250).
         eval_every: training episodes between evaluations (HAC: 100).
         test_episodes: greedy test episodes per evaluation (the paper: 50; HAC: 100).
@@ -95,6 +99,7 @@ class TrainerConfig:
     action_l2: float = D.ACTION_L2
     preact_l2: float = D.PREACT_L2
     target_margin: float = D.TARGET_MARGIN
+    actor_search: int = D.ACTOR_SEARCH
     min_buffer: int = D.MIN_BUFFER
     eval_every: int = D.EVAL_EVERY
     test_episodes: int = D.TEST_EPISODES
@@ -118,7 +123,7 @@ class TrainerConfig:
         def bad(name, allowed):
             raise ValueError(f"TrainerConfig.{name} must be {allowed}, got {getattr(self, name)!r}")
 
-        for name in ("episodes", "pretrain_episodes", "updates", "min_buffer", "checkpoint_every", "seed"):
+        for name in ("episodes", "pretrain_episodes", "updates", "min_buffer", "checkpoint_every", "seed", "actor_search"):
             if not _is_int(getattr(self, name)) or getattr(self, name) < 0:
                 bad(name, "an int >= 0")
         for name in ("batch_size", "eval_every", "test_episodes", "episodes_to_store", "max_buffer_size", "learn_threads"):
@@ -186,10 +191,10 @@ class _Learner:
 
     def __init__(self, actor, critic, *, q_bound: float, gamma: float, lr: float, clip_target: bool,
                  action_l2: float = 0.0, action_bounds: tuple | None = None, preact_l2: float = 0.0,
-                 target_margin: float = 0.0) -> None:
+                 target_margin: float = 0.0, actor_search: int = 0) -> None:
         self.loss = HACLoss(actor, critic, q_bound=q_bound, gamma=gamma, clip_target=clip_target,
                             action_l2=action_l2, action_bounds=action_bounds, preact_l2=preact_l2,
-                            target_margin=target_margin)
+                            target_margin=target_margin, actor_search=actor_search)
         self.actor_opt = torch.optim.Adam(actor.parameters(), lr=lr)
         self.critic_opt = torch.optim.Adam(critic.parameters(), lr=lr)
         self._actor, self._critic = actor.module, critic.module
@@ -237,7 +242,10 @@ class _Learner:
         self._step(self.critic_opt, self._critic_params, loss_value)
         z = self._actor.preactivation(*inputs)
         action = self._actor.squash(z, inputs[0])
-        loss_actor = -self._critic(*inputs, action).mean()
+        if self.loss.actor_search:
+            loss_actor = self.loss.search_objective(self._actor, self._critic, inputs, action)
+        else:
+            loss_actor = -self._critic(*inputs, action).mean()
         if self.loss.action_l2:
             loss_actor = loss_actor + self.loss.action_l2 * self.loss.action_penalty(action)
         if self.loss.preact_l2:
@@ -321,7 +329,8 @@ class Trainer:
             _Learner(lvl.actor, lvl.critic, q_bound=lvl.q_bound, gamma=hc.gamma, lr=config.lr, clip_target=clip,
                      action_l2=config.action_l2 if i == 0 else 0.0,  # primitive actions only (HER's penalty)
                      action_bounds=(lvl.action_low, lvl.action_high),
-                     preact_l2=config.preact_l2, target_margin=config.target_margin)
+                     preact_l2=config.preact_l2, target_margin=config.target_margin,
+                     actor_search=config.actor_search if i == len(hierarchy.levels) - 1 > 0 else 0)  # a top that sets subgoals
             for i, lvl in enumerate(hierarchy.levels)
         ]
         top = hierarchy.levels[-1]

@@ -142,6 +142,12 @@ def test_action_range_proposes_around_the_state_in_torch_and_in_the_numpy_snapsh
     np.testing.assert_allclose(got, want, atol=1e-5)
     np.testing.assert_allclose(actor.numpy_snapshot()(s, np.zeros((2, 2))), want, atol=1e-6)
     assert actor.action_range[2].tolist() == [1.0, 2.0]
+    # its box (where actor_search draws candidates): (x, y) +- (1, 2), clipped to [-10, 10]
+    low, high = actor.box(torch.tensor(s, dtype=torch.float32))
+    np.testing.assert_allclose(low.numpy(), [[8.8, -10.0], [-1.0, -1.0]], atol=1e-5)
+    np.testing.assert_allclose(high.numpy(), [[10.0, -7.5], [1.0, 3.0]], atol=1e-5)
+    anywhere = GoalActor(obs_dim=3, goal_dim=2, action_low=[-1, 0], action_high=[1, 4])
+    assert [b.tolist() for b in anywhere.box(torch.zeros(2, 3))] == [[[-1, 0]] * 2, [[1, 4]] * 2]  # HAC's: the bounds
     with pytest.raises(ValueError, match="half-widths > 0"):
         GoalActor(obs_dim=3, goal_dim=2, action_low=[-10, -10], action_high=[10, 10], action_range=(*proj[:2], [1.0, 0.0]))
 

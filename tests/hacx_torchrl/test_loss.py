@@ -23,6 +23,18 @@ def batch(n=6, od=3, gd=2, ad=2, reward=None, nb=None):
     )
 
 
+def train_actor(lvl, critic, start, b, **kw):
+    """The actor's output on ``b`` after 200 Adam steps (lr 1e-2) of ``HACLoss(**kw).loss_actor`` from ``start``."""
+    lvl.actor.load_state_dict(start)
+    loss = HACLoss(lvl.actor, critic, q_bound=5, **kw)
+    opt = torch.optim.Adam(lvl.actor.parameters(), lr=1e-2)
+    for _ in range(200):
+        opt.zero_grad()
+        loss.loss_actor(b)[0].backward()
+        opt.step()
+    return lvl.actor.module(b["observation"], b["goal"])
+
+
 @pytest.fixture
 def level():
     torch.manual_seed(0)
@@ -164,14 +176,7 @@ def test_preact_l2_pulls_back_a_saturated_actor_against_the_critic_where_action_
     b = batch(n=32)
 
     def train(**kw):
-        lvl.actor.load_state_dict(start)
-        loss = HACLoss(lvl.actor, critic, q_bound=5, **kw)
-        opt = torch.optim.Adam(lvl.actor.parameters(), lr=1e-2)
-        for _ in range(200):
-            opt.zero_grad()
-            loss.loss_actor(b)[0].backward()
-            opt.step()
-        return lvl.actor.module(b["observation"], b["goal"]).mean().item()
+        return train_actor(lvl, critic, start, b, **kw).mean().item()
 
     assert train(action_l2=0.5) > 0.999  # per component: -1 + 0.5 a < 0, outwards
     assert train(preact_l2=0.3) < 0.9  # balance where sech(z) ** 2 = 0.3 z: z about 1.1
@@ -209,6 +214,55 @@ def test_two_heads_regress_each_on_the_target_of_their_minimum():
     assert all(p.grad is not None and p.grad.abs().sum() > 0 for p in critic.parameters())  # every head
 
 
+def test_actor_search_replaces_ddpg_by_the_pull_to_the_best_candidate_where_one_beats_the_actor():
+    # Box [0, 4] (half range 2). Row 0 (observation 0): Q = -(a - 1.5) ** 2, acting at 0.2;
+    # nearly every candidate beats it, and with 4,000 the best lies within ~2e-3 of 1.5: its
+    # loss is the pull 0.5 * ((0.2 - 1.5) / 2) ** 2 = 0.21125, gradient 0.5 * 2 * (0.2 - 1.5) / 4
+    # = -0.325. Row 1 (observation 1): Q = a, acting at the bound 4, which no candidate beats:
+    # DDPG's -Q = -4, gradient -1. Mean over the 2 rows.
+    from hacx_torchrl.level import GoalActor
+
+    class Critic(torch.nn.Module):
+        def forward(self, observation, goal, action):
+            return torch.where(observation > 0, action, -(action - 1.5).pow(2))
+
+    torch.manual_seed(0)
+    actor = GoalActor(obs_dim=1, goal_dim=1, action_low=[0.0], action_high=[4.0])
+    lvl = Level(1, obs_dim=1, goal_dim=1, action_low=[0.0], action_high=[4.0], horizon=5)
+    loss = HACLoss(lvl.actor, lvl.critic, q_bound=5, actor_search=4000, search_weight=0.5)
+    action = torch.tensor([[0.2], [4.0]], requires_grad=True)
+    objective = loss.search_objective(actor, Critic(), [torch.tensor([[0.0], [1.0]]), torch.zeros(2, 1)], action)
+    assert objective.item() == pytest.approx((0.21125 - 4.0) / 2, abs=2e-3)
+    (grad,) = torch.autograd.grad(objective, action)
+    assert grad[0, 0].item() == pytest.approx(-0.325 / 2, abs=2e-3) and grad[1, 0].item() == pytest.approx(-0.5)
+
+
+def test_actor_search_moves_the_actor_off_a_local_maximum_that_ddpg_stays_on():
+    # A critic with a small bump at a = -0.5 and a higher one at 0.6 (box [-1, 1]); the actor
+    # starts on the small one. DDPG's gradient is ~0 there and keeps it; 32 candidates per row
+    # find the higher bump and pull the actor over, where the critic's gradient takes it up.
+    from tensordict.nn import TensorDictModule
+
+    class TwoBumps(torch.nn.Module):
+        def forward(self, observation, goal, action):
+            return -5 + 2 * torch.exp(-((action + 0.5) / 0.2) ** 2) + 4 * torch.exp(-((action - 0.6) / 0.2) ** 2)
+
+    torch.manual_seed(0)
+    lvl = Level(1, obs_dim=3, goal_dim=2, action_low=[-1.0], action_high=[1.0], horizon=5)
+    critic = TensorDictModule(TwoBumps(), ["observation", "goal", "action"], ["state_action_value"])
+    with torch.no_grad():
+        lvl.actor.module.net[-1].weight.zero_()
+        lvl.actor.module.net[-1].bias.fill_(float(torch.atanh(torch.tensor(-0.5))))  # every row at -0.5
+    start = {k: v.clone() for k, v in lvl.actor.state_dict().items()}
+    b = batch(n=32, ad=1)
+
+    def train(**kw):
+        return train_actor(lvl, critic, start, b, **kw)
+
+    assert (train() - -0.5).abs().max() < 0.05  # DDPG alone stays on the small bump
+    assert (train(actor_search=32) - 0.6).abs().max() < 0.05  # the search finds the higher one
+
+
 def test_bad_input():
     lvl = Level(0, obs_dim=1, goal_dim=1, action_low=[-1], action_high=[1], horizon=2)
     with pytest.raises(ValueError, match="q_bound"):
@@ -219,6 +273,11 @@ def test_bad_input():
         HACLoss(lvl.actor, lvl.critic, q_bound=2, action_l2=-1.0)
     with pytest.raises(ValueError, match="preact_l2"):
         HACLoss(lvl.actor, lvl.critic, q_bound=2, preact_l2=-1.0)
+    for n in (-1, 1.5, True):
+        with pytest.raises(ValueError, match="actor_search"):
+            HACLoss(lvl.actor, lvl.critic, q_bound=2, actor_search=n)
+    with pytest.raises(ValueError, match="search_weight"):
+        HACLoss(lvl.actor, lvl.critic, q_bound=2, search_weight=float("nan"))
     for m in (-0.1, 1.0):
         with pytest.raises(ValueError, match="target_margin"):
             HACLoss(lvl.actor, lvl.critic, q_bound=2, target_margin=m)

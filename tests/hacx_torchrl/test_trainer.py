@@ -130,9 +130,19 @@ def test_bad_config():
         TrainerConfig(batch_size=0).validate()
     with pytest.raises(ValueError, match="explore_reward must be 'current' or 'stored'"):
         TrainerConfig(explore_reward="later")
-    for name, value in (("preact_l2", -1.0), ("preact_l2", float("nan")), ("target_margin", 0.6)):
+    for name, value in (("preact_l2", -1.0), ("preact_l2", float("nan")), ("target_margin", 0.6),
+                        ("actor_search", -1), ("actor_search", 1.5)):
         with pytest.raises(ValueError, match=name):
             TrainerConfig(**{name: value})
+
+
+def test_actor_search_reaches_the_top_levels_pi_g_only(tmp_path):
+    env = GoalEnv(hacx_envs.load("point", "reacher", task_kwargs={"random": 0}))
+    agent = Hierarchy(preset("hacx", levels=3, horizon=3), env.hierarchy_spec)
+    spec = env.hierarchy_spec.end_goal
+    rnd = RNDCurriculum(input_low=spec.low, input_high=spec.high, seed=0)
+    t = Trainer(env, agent, TrainerConfig(actor_search=8, progress=False), run_dir=str(tmp_path), rnd=rnd)
+    assert [lr.loss.actor_search for lr in t.learners] == [0, 0, 8] and t.explorer.loss.actor_search == 0
 
 
 def test_exploration_metrics_logged(tmp_path):
@@ -166,11 +176,12 @@ def _level_batch(n, obs_dim, goal_dim, action_dim, seed=0):
     return TensorDict(td, [n])
 
 
-@pytest.mark.parametrize("explore_head, clip, action_l2, preact_l2, margin, heads", [
-    (False, True, 0.0, 0.0, 0.0, 1), (False, False, 0.0, 0.0, 0.0, 1), (True, True, 0.0, 0.0, 0.0, 1),
-    (False, True, 0.5, 0.0, 0.0, 1), (False, True, 0.0, 0.3, 0.0, 1), (False, True, 0.5, 0.3, 0.2, 1),
-    (True, True, 0.0, 0.3, 0.2, 1), (False, True, 0.0, 0.0, 0.0, 2), (False, False, 0.5, 0.3, 0.2, 2)])
-def test_one_fast_update_gives_the_hacloss_update(explore_head, clip, action_l2, preact_l2, margin, heads):
+@pytest.mark.parametrize("explore_head, clip, action_l2, preact_l2, margin, heads, search", [
+    (False, True, 0.0, 0.0, 0.0, 1, 0), (False, False, 0.0, 0.0, 0.0, 1, 0), (True, True, 0.0, 0.0, 0.0, 1, 0),
+    (False, True, 0.5, 0.0, 0.0, 1, 0), (False, True, 0.0, 0.3, 0.0, 1, 0), (False, True, 0.5, 0.3, 0.2, 1, 0),
+    (True, True, 0.0, 0.3, 0.2, 1, 0), (False, True, 0.0, 0.0, 0.0, 2, 0), (False, False, 0.5, 0.3, 0.2, 2, 0),
+    (False, True, 0.0, 0.0, 0.0, 1, 16), (False, True, 0.0, 0.3, 0.2, 2, 16), (True, True, 0.0, 0.0, 0.0, 1, 8)])
+def test_one_fast_update_gives_the_hacloss_update(explore_head, clip, action_l2, preact_l2, margin, heads, search):
     # Same weights, batch and (non-trivial) Adam state: one update through each path.
     import copy
 
@@ -182,7 +193,8 @@ def test_one_fast_update_gives_the_hacloss_update(explore_head, clip, action_l2,
                 critic_heads=heads)
     actor, critic = (lvl.explore_actor, lvl.explore_critic) if explore_head else (lvl.actor, lvl.critic)
     kw = dict(q_bound=3.0, gamma=0.98, lr=1e-2, clip_target=clip, action_l2=action_l2,
-              action_bounds=(lvl.action_low, lvl.action_high), preact_l2=preact_l2, target_margin=margin)
+              action_bounds=(lvl.action_low, lvl.action_high), preact_l2=preact_l2, target_margin=margin,
+              actor_search=search)
     ref = _Learner(actor, critic, **kw)
     for s in range(3):  # some Adam state first, through the reference path
         ref.update(_level_batch(64, 6, 0 if explore_head else 3, 2, seed=10 + s))
@@ -191,7 +203,9 @@ def test_one_fast_update_gives_the_hacloss_update(explore_head, clip, action_l2,
     fast.load_state_dict(copy.deepcopy(ref.state_dict()))
     batch = _level_batch(64, 6, 0 if explore_head else 3, 2, seed=1)
     before = [p.detach().clone() for p in a2.parameters()]
+    torch.manual_seed(7)  # the same search candidates on both paths
     m_ref = ref.update(batch.clone())
+    torch.manual_seed(7)
     m_fast = fast.update_tensors({k: batch.get(k) for k in fast.keys}).tolist()
     for p, q in zip([*actor.parameters(), *critic.parameters()], [*a2.parameters(), *c2.parameters()]):
         torch.testing.assert_close(q, p, rtol=1e-6, atol=1e-7)
