@@ -22,13 +22,14 @@ from hacx_torchrl.collector import level_key
 from hacx_torchrl.goal_env import GoalEnv
 from hacx_torchrl.hierarchy import Hierarchy
 from hacx_torchrl.level import action_box
+from hacx_torchrl.loss import best_candidate
 from hacx_torchrl.transition import TransitionType
 
 __all__ = ["level_goal_space", "hindsight_goal_stats", "actor_saturation", "q_action_spread", "greedy_reach",
            "walking_speed", "path_reach", "visited_frontier", "subgoal_distance",
            "subgoal_walls", "critic_saturation", "novelty_coverage", "heading_by_position", "direction_reach",
            "attempt_novelty", "corridor_subgoals", "waypoint_reach", "explore_rows",
-           "explore_subgoals", "bootstrap_rows"]
+           "explore_subgoals", "bootstrap_rows", "candidate_search"]
 
 
 def _check_index(agent: Hierarchy, index: int) -> None:
@@ -213,6 +214,36 @@ def subgoal_walls(agent: Hierarchy, index: int, batch: TensorDictBase, layout: l
 
 
 @torch.no_grad()
+@torch.no_grad()
+def candidate_search(agent: Hierarchy, index: int, batch: TensorDictBase, *, candidates: int = 32,
+                     generator: torch.Generator | None = None) -> dict[str, float]:
+    """Does level ``index``'s actor find its critic's best? Against ``candidates`` uniform actions per row.
+
+    Per row of ``batch`` (a level's rows) the candidates are drawn uniformly in the actor's box
+    at the row's state (``GoalActor.box``, where ``--actor-search`` draws them) and rated by the
+    critic. Returns ``beaten``: the share of rows where the best candidate is rated above the
+    actor's own action; ``beaten_by_1``: where it is rated more than 1 (one action's reward)
+    above; ``q_actor`` / ``q_best``: their mean Q; ``distance``: the median distance between the
+    actor's action and the best candidate over the beaten rows (NaN if none).
+    A best candidate far away and beating the actor on most rows is a critic whose maximum the
+    actor does not find (docs/results.md, "The top actor trained towards its critic's best").
+    """
+    _check_index(agent, index)
+    if candidates < 1:
+        raise ValueError(f"candidate_search: candidates must be >= 1, got {candidates}")
+    level = agent.levels[index]
+    actor, critic = level.actor.module, level.critic.module
+    inputs = list(_inputs(batch, False))
+    action = actor(*inputs)
+    q = critic(*inputs, action).reshape(-1)
+    q_best, best = best_candidate(actor, critic, inputs, candidates, generator=generator)
+    beaten = q_best > q
+    far = (action - best).norm(dim=-1)[beaten]
+    return {"beaten": float(beaten.float().mean()), "beaten_by_1": float((q_best > q + 1.0).float().mean()),
+            "q_actor": float(q.mean()), "q_best": float(q_best.mean()),
+            "distance": float(far.median()) if far.numel() else float("nan")}
+
+
 def q_action_spread(agent: Hierarchy, index: int, batch: TensorDictBase, *, num_actions: int = 16,
                     explore: bool = False, generator: torch.Generator | None = None) -> dict[str, float]:
     """How much level ``index``'s critic depends on the action.

@@ -27,6 +27,20 @@ class _ClippedTD0Estimator(TD0Estimator):
         return target.clamp(self.low, self.high)
 
 
+@torch.no_grad()
+def best_candidate(actor, critic, inputs: list[torch.Tensor], n: int, *,
+                   generator: torch.Generator | None = None) -> tuple[torch.Tensor, torch.Tensor]:
+    """``(Q, action)`` of ``critic``'s best of ``n`` actions drawn uniformly in ``actor``'s box
+    (``GoalActor.box``) per row of ``inputs`` (the actor's input tensors): ``[rows]``, ``[rows, dim]``.
+    One ``torch.rand`` call (``generator``, or torch's global one)."""
+    flat = [x.repeat(n, 1) for x in inputs]  # candidate-major: row i of candidate k at k * rows + i
+    low, high = actor.box(flat[0])
+    candidates = low + torch.rand(low.shape, generator=generator, device=low.device) * (high - low)
+    rows = inputs[0].shape[0]
+    q_best, k = critic(*flat, candidates).reshape(n, rows).max(0)
+    return q_best, candidates.reshape(n, rows, -1)[k, torch.arange(rows, device=low.device)]
+
+
 class HACLoss(DDPGLoss):
     """The loss of one HAC level: torchrl's :class:`~torchrl.objectives.DDPGLoss` as HAC uses it.
 
@@ -191,13 +205,7 @@ class HACLoss(DDPGLoss):
         ``actor`` and ``critic`` are the plain modules (``GoalActor``, ``BoundedCritic``); only
         ``action`` carries gradients into it. Draws the candidates with one ``torch.rand``.
         """
-        n, (rows, dim) = self.actor_search, action.shape
-        with torch.no_grad():
-            flat = [x.repeat(n, 1) for x in inputs]  # candidate-major: row i of candidate k at k * rows + i
-            low, high = actor.box(flat[0])
-            candidates = low + torch.rand(n * rows, dim, device=action.device) * (high - low)
-            q_best, k = critic(*flat, candidates).reshape(n, rows).max(0)
-            best = candidates.reshape(n, rows, dim)[k, torch.arange(rows, device=action.device)]
+        q_best, best = best_candidate(actor, critic, inputs, self.actor_search)
         q = critic(*inputs, action).squeeze(-1)
         pull = self.search_weight * ((action - best) / actor.half_range).pow(2).sum(-1)
         return torch.where(q_best > q.detach(), pull, -q).mean()

@@ -36,7 +36,7 @@ import numpy as np
 
 import torch
 
-from hacx_torchrl.diagnostics import (actor_saturation, attempt_novelty, bootstrap_rows, corridor_subgoals, critic_saturation,
+from hacx_torchrl.diagnostics import (actor_saturation, attempt_novelty, bootstrap_rows, candidate_search, corridor_subgoals, critic_saturation,
                                       direction_reach, explore_rows, explore_subgoals, greedy_reach,
                                       heading_by_position,
                                       hindsight_goal_stats, path_reach,
@@ -78,6 +78,9 @@ if __name__ == "__main__":
     p.add_argument("--bootstrap", action="store_true",
                    help="per level and transition type: the critic at the stored action, at the actor's own and at "
                         "the next state's (what the TD target bootstraps from), against the targets; then stop")
+    p.add_argument("--search", type=int, nargs="+", metavar="N",
+                   help="per level above 0: the critic's best of N uniform candidates in the actor's box against the "
+                        "actor's own action, on replay rows (what --actor-search regresses on); then stop")
     p.add_argument("--far", type=float, default=10.0, help="--rnd-maps: distance (m) beyond which a cell counts as far from the visits (default: 10)")
     args = p.parse_args()
     if args.samples < 1 or args.trials < 1 or args.goals < 1:
@@ -98,6 +101,8 @@ if __name__ == "__main__":
         p.error(f"--attempts must be >= 0, got {args.attempts}")
     if not 0 < args.far < float("inf"):
         p.error(f"--far must be a finite number > 0, got {args.far}")
+    if args.search and min(args.search) < 1:
+        p.error(f"--search must be ints >= 1, got {args.search}")
     torch.set_num_threads(1)
     logging.getLogger("torchrl").setLevel(logging.WARNING)  # no INFO line per replay storage
     torch.manual_seed(0)
@@ -121,6 +126,20 @@ if __name__ == "__main__":
             for r in bootstrap_rows(agent, i, rb.sample(min(len(rb), args.samples))):
                 print(f"{i:5d}  {r['type']:16s}  {r['rows']:6d}  {r['reward']:6.2f}  {r['no_bootstrap']:12.2f}  "
                       f"{r['q_data']:8.2f}  {r['q_greedy']:8.2f}  {r['q_next']:13.2f}  {r['target']:6.2f}")
+        raise SystemExit(0)
+    if args.search:
+        print(f"per level above 0, {args.samples} replay rows at most: the critic's best of N uniform candidates "
+              "in the actor's box against the actor's own action")
+        print("level      N  beaten  beaten by > 1  Q actor  Q best  |actor - best| median")
+        for i, rb in enumerate(trainer.buffers[1:], start=1):
+            if len(rb) == 0:
+                print(f"{i:5d}  empty")
+                continue
+            batch = rb.sample(min(len(rb), args.samples))
+            for n in args.search:
+                r = candidate_search(agent, i, batch, candidates=n)
+                print(f"{i:5d}  {n:5d}  {r['beaten']:6.2f}  {r['beaten_by_1']:13.2f}  {r['q_actor']:7.2f}  "
+                      f"{r['q_best']:6.2f}  {r['distance']:21.1f}")
         raise SystemExit(0)
     if args.heading_radii:
         if agent.levels[0].action_dim != 2:

@@ -13,7 +13,7 @@ import hacx_envs
 from hacx_envs import layouts
 from hacx_torchrl import GoalEnv, Hierarchy, HierarchyConfig, TransitionType, level_key, preset
 from hacx_torchrl import HierarchicalCollector
-from hacx_torchrl.diagnostics import (actor_saturation, bootstrap_rows, attempt_novelty, critic_saturation, direction_reach, greedy_reach,
+from hacx_torchrl.diagnostics import (actor_saturation, bootstrap_rows, candidate_search, attempt_novelty, critic_saturation, direction_reach, greedy_reach,
                                       corridor_subgoals, explore_rows, explore_subgoals, heading_by_position,
                                       hindsight_goal_stats, novelty_coverage,
                                       path_reach,
@@ -457,3 +457,31 @@ def test_bootstrap_rows_reads_q_at_the_stored_the_greedy_and_the_next_greedy_act
     assert ha["q_next"] == pytest.approx(q(greedy), abs=1e-6) and np.isnan(st["q_next"])
     assert ha["target"] == pytest.approx(max(-1 + 0.98 * q(greedy), -3.0), abs=1e-6)
     assert st["target"] == -3.0 and st["reward"] == -3.0
+
+
+def test_candidate_search_against_a_critic_rising_with_the_action():
+    # Level 1 on the line: actions in [-10, 10], Q rising with a, a constant actor at
+    # a = 10 tanh(1) = 7.62. One uniform candidate beats it with probability (10 - 7.62) / 20
+    # = 0.119; the best of 512 does on every row, lies near 10 (|a - best| ~ 2.38) and is rated
+    # Q(10). Q(10) - Q(7.62) < 1 here, so no row is beaten by more than 1.
+    agent = line_agent()
+    level = agent.levels[1]
+    constant_actor(level, 1.0)
+    critic = level.critic.module
+    critic.net = torch.nn.Linear(3, 1)
+    with torch.no_grad():
+        critic.net.weight.copy_(torch.tensor([[0.0, 0.0, -0.2]]))  # -3 sigmoid(.): Q rises with a
+        critic.net.bias.zero_()
+    q = lambda a: -3.0 * torch.sigmoid(torch.tensor(-0.2 * a + critic.q_offset)).item()  # noqa: E731
+    n = 4000
+    batch = TensorDict({"observation": torch.zeros(n, 1), "goal": torch.zeros(n, 1)}, [n])
+    g = torch.Generator().manual_seed(0)
+    one = candidate_search(agent, 1, batch, candidates=1, generator=g)
+    assert one["beaten"] == pytest.approx((10 - 10 * math.tanh(1.0)) / 20, abs=0.02)
+    assert one["q_actor"] == pytest.approx(q(10 * math.tanh(1.0)), abs=1e-5)
+    many = candidate_search(agent, 1, batch[:200], candidates=512, generator=g)
+    assert many["beaten"] == 1.0 and many["beaten_by_1"] == 0.0
+    assert many["distance"] == pytest.approx(10 - 10 * math.tanh(1.0), abs=0.1)
+    assert many["q_best"] == pytest.approx(q(10.0), abs=1e-2)
+    with pytest.raises(ValueError, match="candidates"):
+        candidate_search(agent, 1, batch, candidates=0)

@@ -76,6 +76,10 @@ def test_each_recipe_runs_a_tiny_budget(tmp_path, task):
         rows = [r.split() for r in boot.stdout.splitlines()[3:]]  # run line, two header lines, then level x type
         assert {r[0] for r in rows} == {"0", "1"} and ["0", "hindsight_action"] in [r[:2] for r in rows], boot.stdout
         assert all(-5.0 <= float(r[-1]) <= 0.0 for r in rows)  # targets clipped to [-H, 0] (H = 5 in TINY)
+        search = run("diagnose.py", str(tmp_path / "run"), "--search", "4", "16", "--samples", "64")
+        assert search.returncode == 0, search.stderr[-2000:]
+        rows = [r.split() for r in search.stdout.splitlines()[3:]]  # run line, two header lines, level x N
+        assert [r[:2] for r in rows] == [["1", "4"], ["1", "16"]] and all(0 <= float(r[2]) <= 1 for r in rows), search.stdout
         bad = run("diagnose.py", str(tmp_path / "run"), "--path-distances", "-1")
         assert bad.returncode == 2 and "--path-distances must be finite numbers >= 0" in bad.stderr
 
