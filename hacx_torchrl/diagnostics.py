@@ -214,7 +214,6 @@ def subgoal_walls(agent: Hierarchy, index: int, batch: TensorDictBase, layout: l
 
 
 @torch.no_grad()
-@torch.no_grad()
 def candidate_search(agent: Hierarchy, index: int, batch: TensorDictBase, *, candidates: int = 32,
                      generator: torch.Generator | None = None) -> dict[str, float]:
     """Does level ``index``'s actor find its critic's best? Against ``candidates`` uniform actions per row.
@@ -244,6 +243,7 @@ def candidate_search(agent: Hierarchy, index: int, batch: TensorDictBase, *, can
             "distance": float(far.median()) if far.numel() else float("nan")}
 
 
+@torch.no_grad()
 def q_action_spread(agent: Hierarchy, index: int, batch: TensorDictBase, *, num_actions: int = 16,
                     explore: bool = False, generator: torch.Generator | None = None) -> dict[str, float]:
     """How much level ``index``'s critic depends on the action.
