@@ -69,6 +69,17 @@ CRITIC_HEADS = 1
 # walls: DDPG's gradient does not find its critic's maximum (docs/results.md, "The top
 # critic's bootstrap").
 ACTOR_SEARCH = 0
+# Candidates of the top level's critic search at acting time (HierarchyConfig.policy_search):
+# pi_g acts by its critic's best of its actor's subgoal and this many fixed points in its box.
+# 0: HAC's actor. Why an option: actor_search left the actor's subgoals rated -10 where its
+# critic's best was -4 (docs/results.md, "The top actor trained towards its critic's best
+# candidate").
+POLICY_SEARCH = 0
+# What the searching level's TD target bootstraps from. actor: DDPG's Q(s', pi(s')), the search
+# being a policy-improvement step on the actor's critic. search: the same search at s' (QT-Opt's);
+# 257 candidates x 2 heads at batch 256 cost ~60 ms per update against ~10 (docs/results.md).
+SEARCH_TARGETS = ("actor", "search")
+SEARCH_TARGET = "actor"
 
 # How training episodes are collected. serial: HAC's loop, each episode acting with the actors
 # its predecessor's updates left. ahead: the next episode runs in a second process

@@ -23,6 +23,7 @@ from hacx_torchrl.goal_env import GoalEnv
 from hacx_torchrl.hierarchy import Hierarchy
 from hacx_torchrl.level import action_box
 from hacx_torchrl.loss import best_candidate
+from hacx_torchrl.policy_search import search_action
 from hacx_torchrl.transition import TransitionType
 
 __all__ = ["level_goal_space", "hindsight_goal_stats", "actor_saturation", "q_action_spread", "greedy_reach",
@@ -164,6 +165,15 @@ def bootstrap_rows(agent: Hierarchy, index: int, batch: TensorDictBase) -> list[
     return out
 
 
+def _policy(agent: Hierarchy, index: int):
+    """Level ``index``'s greedy action as the collector takes it: ``fn(observation, goal)``, its actor or, on a
+    top level with ``policy_search``, its critic's search (:func:`~hacx_torchrl.policy_search.search_action`)."""
+    level = agent.levels[index]
+    if index == agent.num_levels - 1 and agent.config.policy_search:
+        return lambda *inputs: search_action(level.actor.module, level.critic.module, list(inputs), agent.search_points)[1]
+    return level.actor.module
+
+
 def _greedy_subgoals(agent: Hierarchy, index: int, batch: TensorDictBase, caller: str) -> tuple[np.ndarray, ...]:
     """The batch's states projected onto the subgoal space and level ``index``'s greedy subgoals there."""
     _check_index(agent, index)
@@ -171,7 +181,7 @@ def _greedy_subgoals(agent: Hierarchy, index: int, batch: TensorDictBase, caller
         raise ValueError(f"{caller}: level 0's actions are primitive actions, not subgoals; need a level >= 1")
     at = agent.task_spec.project_subgoal(batch.get("observation").numpy().astype(np.float64))
     with torch.no_grad():
-        greedy = agent.levels[index].actor.module(*_inputs(batch, False)).numpy().astype(np.float64)
+        greedy = _policy(agent, index)(*_inputs(batch, False)).numpy().astype(np.float64)
     return at, greedy
 
 
@@ -634,7 +644,7 @@ def corridor_subgoals(agent: Hierarchy, index: int, layout: layouts.Layout, dist
 
     candidates = project_sub(rest(centres))  # every corridor cell as a subgoal, at rest
     low, high = level.action_low.numpy().astype(np.float64), level.action_high.numpy().astype(np.float64)
-    actor, critic, f32 = level.actor.module, level.critic.module, _f32
+    critic, f32 = level.critic.module, _f32
     out = []
     for D in distances:
         at = [int(np.abs(along - d).argmin()) for d in np.arange(0.0, along.max() - D + 1e-9, step)]
@@ -646,7 +656,7 @@ def corridor_subgoals(agent: Hierarchy, index: int, layout: layouts.Layout, dist
             continue
         state, s_along = rest(centres[at]), along[at]
         goal = project_goal(rest(centres[to]))
-        greedy = actor(f32(state), f32(goal)).numpy().astype(np.float64)
+        greedy = _policy(agent, index)(f32(state), f32(goal)).numpy().astype(np.float64)
         q_greedy = critic(f32(state), f32(goal), f32(greedy)).numpy()[:, 0]
         best, q_best = [], []
         for s, g in zip(state, goal):

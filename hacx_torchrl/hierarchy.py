@@ -15,6 +15,7 @@ from torch import nn
 from hacx_envs.goal_spec import HierarchySpec
 from hacx_torchrl import defaults as D
 from hacx_torchrl.level import Level
+from hacx_torchrl.policy_search import SearchPolicy, search_action, search_points
 
 __all__ = ["HierarchyConfig", "Hierarchy", "PRESETS", "preset"]
 
@@ -67,6 +68,13 @@ class HierarchyConfig:
         critic_heads: heads of each level's pi_g critic, valued by their minimum (per level or
             one for all; HAC: 1; 2 is TD3's clipped double-Q against the optimism of a critic
             that the actor climbs; this project's option). pi_e's critic keeps one.
+        policy_search: ``n`` (HAC: 0, none): the top level's pi_g acts by its critic's best of its
+            actor's own subgoal and ``n`` fixed candidates in its box
+            (:mod:`~hacx_torchrl.policy_search`; not pi_e; this project's option).
+        search_target: what that level's TD target bootstraps from with ``policy_search``:
+            ``"actor"`` (DDPG's ``Q(s', pi(s'))``: the critic values the actor, and the search is a
+            policy-improvement step on it) or ``"search"`` (the same search at ``s'``, QT-Opt's; costs
+            ``n + 1`` critic evaluations per row and update).
         hidden: hidden layer sizes of every actor and critic (HAC: 3x64).
         gamma: discount (HAC: 0.98).
         q_bound: critic bound per level; ``None`` means H (HAC). A one-level agent
@@ -89,6 +97,8 @@ class HierarchyConfig:
     subgoal_range: Sequence[float | None] | None = None
     penalty_goals: str = D.PENALTY_GOAL
     critic_heads: int | Sequence[int] = D.CRITIC_HEADS
+    policy_search: int = D.POLICY_SEARCH
+    search_target: str = D.SEARCH_TARGET
     hidden: Sequence[int] = D.HIDDEN
     gamma: float = D.GAMMA
     q_bound: float | Sequence[float] | None = None
@@ -119,6 +129,11 @@ class HierarchyConfig:
         for n in self.per_level("critic_heads"):
             if not _is_int(n) or n < 1:
                 raise ValueError(f"HierarchyConfig.critic_heads must be an int >= 1 per level, got {self.critic_heads!r}")
+        if not _is_int(self.policy_search) or self.policy_search < 0:
+            raise ValueError(f"HierarchyConfig.policy_search must be an int >= 0, got {self.policy_search!r}")
+        if self.search_target not in D.SEARCH_TARGETS:
+            raise ValueError(f"HierarchyConfig.search_target: allowed values are {D.SEARCH_TARGETS}, "
+                             f"got {self.search_target!r}")
         kinds = self.per_level("exploration")
         if "rnd" in kinds[:-1]:
             raise ValueError("HierarchyConfig.exploration: 'rnd' (pi_e) is supported on the top level only")
@@ -278,6 +293,9 @@ class Hierarchy(TensorDictModuleBase):
                 )
             )
         self.levels = nn.ModuleList(levels)
+        n = config.policy_search
+        points = search_points(n, levels[-1].action_dim) if n else np.zeros((0, levels[-1].action_dim))
+        self.register_buffer("search_points", torch.as_tensor(points, dtype=torch.float32), persistent=False)
 
     @property
     def num_levels(self) -> int:
@@ -287,14 +305,21 @@ class Hierarchy(TensorDictModuleBase):
         obs = tensordict.get("observation")
         goal = tensordict.get("desired_goal")
         for level in reversed(self.levels):
-            goal = level.actor.module(obs, goal)
+            if level is self.levels[-1] and self.config.policy_search:
+                goal = search_action(level.actor.module, level.critic.module, [obs, goal], self.search_points)[1]
+            else:
+                goal = level.actor.module(obs, goal)
         tensordict.set("action", goal)
         return tensordict
 
     def numpy_actors(self) -> tuple[list, object | None]:
-        """Frozen numpy copies of every level's actor (and of pi_e) for the collector."""
+        """Frozen numpy copies of every level's actor (and of pi_e) for the collector; with
+        ``policy_search`` the top level's is a :class:`~hacx_torchrl.policy_search.SearchPolicy`."""
         with torch.no_grad():
             actors = [lvl.actor.module.numpy_snapshot() for lvl in self.levels]
             top = self.levels[-1]
+            if self.config.policy_search:
+                actors[-1] = SearchPolicy(actors[-1], top.critic.module.numpy_snapshot(),
+                                          self.search_points.cpu().double().numpy())
             explorer = top.explore_actor.module.numpy_snapshot() if top.has_explorer else None
         return actors, explorer

@@ -139,10 +139,11 @@ class GoalActor(nn.Module):
         return torch.clamp(centre + torch.tanh(z) * self.half_range, self.low, self.high)
 
     def box(self, observation: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
-        """``(low, high)`` of the actions the actor can take at ``observation`` (its box, clipped to the bounds)."""
+        """``(low, high)`` of the actions the actor can take at ``observation`` (its box, clipped to the
+        bounds, its centre clipped into them first: :func:`action_box`, the collector's)."""
         if self.range_proj is None:
             return self.low.expand(*observation.shape[:-1], -1), self.high.expand(*observation.shape[:-1], -1)
-        centre = observation @ self.range_proj + self.range_proj_offset
+        centre = torch.clamp(observation @ self.range_proj + self.range_proj_offset, self.low, self.high)
         return (torch.maximum(centre - self.half_range, self.low), torch.minimum(centre + self.half_range, self.high))
 
     @property
@@ -167,7 +168,7 @@ def _numpy(t: torch.Tensor | None) -> np.ndarray | None:
 
 class _NumpyActor:
     def __init__(self, actor: GoalActor) -> None:
-        self.layers = [(_numpy(m.weight).T.copy(), _numpy(m.bias)) for m in actor.net.modules() if isinstance(m, nn.Linear)]
+        self.layers = _numpy_layers(actor.net)
         self.half_range, self.offset = _numpy(actor.half_range), _numpy(actor.offset)
         self.in_scale = _numpy(actor.in_scale)
         self.goal_proj, self.goal_proj_offset = _numpy(actor.goal_proj), _numpy(actor.goal_proj_offset)
@@ -180,13 +181,11 @@ class _NumpyActor:
         x = observation if self.goal_dim == 0 else np.concatenate([observation, goal], -1)
         if self.in_scale is not None:
             x = x / self.in_scale
-        *hidden, (w, b) = self.layers
-        for hw, hb in hidden:
-            x = np.maximum(x @ hw + hb, 0.0)
+        z = _numpy_mlp(self.layers, x)
         if self.action_range is None:
-            return np.tanh(x @ w + b) * self.half_range + self.offset
+            return np.tanh(z) * self.half_range + self.offset
         mat, off, r = self.action_range
-        return np.clip(observation @ mat + off + np.tanh(x @ w + b) * r, self.low, self.high)
+        return np.clip(observation @ mat + off + np.tanh(z) * r, self.low, self.high)
 
 
 class BoundedCritic(nn.Module):
@@ -274,6 +273,48 @@ class BoundedCritic(nn.Module):
         if self.heads == 1:
             return self._value(self.net, self._features(observation, *inputs))
         return self.head_values(observation, *inputs).amin(-1, keepdim=True)
+
+    def numpy_snapshot(self) -> "_NumpyCritic":
+        """A frozen float64 numpy copy (the value, the heads' minimum, ``[rows]``), for the collector's
+        critic search (:class:`~hacx_torchrl.policy_search.SearchPolicy`)."""
+        return _NumpyCritic(self)
+
+
+def _numpy_layers(net: nn.Module) -> list[tuple[np.ndarray, np.ndarray]]:
+    return [(_numpy(m.weight).T.copy(), _numpy(m.bias)) for m in net.modules() if isinstance(m, nn.Linear)]
+
+
+def _numpy_mlp(layers: list[tuple[np.ndarray, np.ndarray]], x: np.ndarray) -> np.ndarray:
+    *hidden, (w, b) = layers
+    for hw, hb in hidden:
+        x = np.maximum(x @ hw + hb, 0.0)
+    return x @ w + b
+
+
+class _NumpyCritic:
+    def __init__(self, critic: BoundedCritic) -> None:
+        self.heads = [_numpy_layers(net) for net in (critic.net, *critic.twins)]
+        self.in_scale = _numpy(critic.in_scale)
+        self.goal_proj, self.goal_proj_offset = _numpy(critic.goal_proj), _numpy(critic.goal_proj_offset)
+        self.action_proj, self.action_proj_offset = _numpy(critic.action_proj), _numpy(critic.action_proj_offset)
+        self.goal_dim, self.output, self.q_init = critic.goal_dim, critic.output, critic.q_init
+        self.q_bound, self.q_offset = critic.q_bound, critic.q_offset
+
+    def __call__(self, observation: np.ndarray, *inputs: np.ndarray) -> np.ndarray:
+        *goal, action = inputs
+        if goal and self.goal_proj is not None:
+            goal = [goal[0] - (observation @ self.goal_proj + self.goal_proj_offset)]
+        if self.action_proj is not None:
+            action = action - (observation @ self.action_proj + self.action_proj_offset)
+        x = np.concatenate([observation, *goal, action], -1)
+        if self.in_scale is not None:
+            x = x / self.in_scale
+        return np.min([self._value(_numpy_mlp(layers, x)[..., 0]) for layers in self.heads], 0)
+
+    def _value(self, out: np.ndarray) -> np.ndarray:
+        if self.output == "linear":
+            return out - self.q_init
+        return -self.q_bound * 0.5 * (1.0 + np.tanh(0.5 * (out + self.q_offset)))  # the sigmoid, without overflow
 
 
 class Level(nn.Module):

@@ -12,6 +12,8 @@ from torchrl.objectives import DDPGLoss, ValueEstimators
 from torchrl.objectives.utils import distance_loss
 from torchrl.objectives.value import TD0Estimator
 
+from hacx_torchrl.policy_search import search_action, search_points
+
 __all__ = ["HACLoss"]
 
 
@@ -21,8 +23,11 @@ class _ClippedTD0Estimator(TD0Estimator):
     def __init__(self, *, low: float, high: float, **kwargs) -> None:
         super().__init__(**kwargs)
         self.low, self.high = float(low), float(high)
+        self.next_value_fn = None  # optional fn(tensordict) -> Q(s', a') [B, 1] in place of the actor's a'
 
     def value_estimate(self, tensordict, target_params=None, next_value=None, **kwargs):
+        if next_value is None and self.next_value_fn is not None:
+            next_value = self.next_value_fn(tensordict)
         target = super().value_estimate(tensordict, target_params=target_params, next_value=next_value, **kwargs)
         return target.clamp(self.low, self.high)
 
@@ -90,6 +95,10 @@ class HACLoss(DDPGLoss):
             on a local maximum; this moves the actor to the critic's best region when that lies
             elsewhere (:meth:`search_objective`; this project's, docs/algorithm.md).
         search_weight: the weight of that pull (default 1.0).
+        policy_search: a number ``n`` of fixed candidates (HAC: 0, none): the TD target bootstraps
+            from the critic's best of the actor's action and ``n`` points in its box at the next
+            state (:func:`~hacx_torchrl.policy_search.search_action`), the action of a level that
+            acts by that search (``HierarchyConfig.policy_search``; this project's).
 
     Examples:
         >>> import torch
@@ -138,6 +147,7 @@ class HACLoss(DDPGLoss):
         target_margin: float = 0.0,
         actor_search: int = 0,
         search_weight: float = 1.0,
+        policy_search: int = 0,
     ) -> None:
         if q_bound <= 0:
             raise ValueError(f"HACLoss: q_bound must be > 0, got {q_bound}")
@@ -149,6 +159,8 @@ class HACLoss(DDPGLoss):
             raise ValueError(f"HACLoss: target_margin must be in [0, 1), got {target_margin}")
         if isinstance(actor_search, bool) or not isinstance(actor_search, int) or actor_search < 0:
             raise ValueError(f"HACLoss: actor_search must be an int >= 0, got {actor_search!r}")
+        if isinstance(policy_search, bool) or not isinstance(policy_search, int) or policy_search < 0:
+            raise ValueError(f"HACLoss: policy_search must be an int >= 0, got {policy_search!r}")
         if not search_weight >= 0:
             raise ValueError(f"HACLoss: search_weight must be >= 0, got {search_weight}")
         if not 0 <= gamma <= 1:
@@ -163,13 +175,16 @@ class HACLoss(DDPGLoss):
             delay_actor=False,
             delay_value=False,
         )
-        self.make_value_estimator(ValueEstimators.TD0, gamma=gamma)
         self.action_l2, self.preact_l2 = float(action_l2), float(preact_l2)
         self.actor_search, self.search_weight = actor_search, float(search_weight)
         low, high = (-1.0, 1.0) if action_bounds is None else action_bounds
         low, high = torch.as_tensor(low, dtype=torch.float32), torch.as_tensor(high, dtype=torch.float32)
         self.register_buffer("action_centre", (high + low) / 2)
         self.register_buffer("action_half_range", (high - low) / 2)
+        self.policy_search = policy_search
+        points = search_points(policy_search, actor_network.module.action_dim) if policy_search else None
+        self.register_buffer("search_points", None if points is None else torch.as_tensor(points, dtype=torch.float32))
+        self.make_value_estimator(ValueEstimators.TD0, gamma=gamma)
 
     def action_penalty(self, action: torch.Tensor) -> torch.Tensor:
         """HER's action penalty of a batch of actions: ``mean(((a - centre) / half_range) ** 2)``."""
@@ -230,6 +245,15 @@ class HACLoss(DDPGLoss):
                     loss = loss + self.preact_l2 * self.preact_penalty(z)
         return loss, metadata
 
+    @torch.no_grad()
+    def _search_next_value(self, tensordict: TensorDictBase) -> torch.Tensor:
+        nxt = tensordict.get("next")
+        inputs = [nxt.get(k) for k in self.actor_network.in_keys]
+        with self.actor_network_params.to_module(self.actor_network), \
+                self._cached_detached_value_params.to_module(self.value_network):
+            q, _ = search_action(self.actor_network.module, self.value_network.module, inputs, self.search_points)
+        return q.unsqueeze(-1)
+
     def make_value_estimator(self, value_type: ValueEstimators | None = None, **hyperparams) -> HACLoss:
         if value_type not in (None, ValueEstimators.TD0):
             raise ValueError(f"HACLoss: only ValueEstimators.TD0 is supported, got {value_type}")
@@ -238,6 +262,8 @@ class HACLoss(DDPGLoss):
         self._value_estimator = _ClippedTD0Estimator(
             low=low, high=high, gamma=gamma, value_network=self.actor_critic, **hyperparams
         )
+        if self.policy_search:  # the next action is the search's, not the actor's
+            self._value_estimator.next_value_fn = self._search_next_value
         self._value_estimator.set_keys(
             value=self.tensor_keys.state_action_value,
             reward=self.tensor_keys.reward,

@@ -141,6 +141,12 @@ class RunConfig:
     actor_search: int = _field(D.ACTOR_SEARCH, "candidate subgoals per row, drawn in the top level's box and rated by "
                                "its critic, that pull its actor towards the best one where it beats the actor's own "
                                "(0: HAC's DDPG actor alone); not pi_e's", low=0, high=1024)
+    policy_search: int = _field(D.POLICY_SEARCH, "fixed candidate subgoals in the top level's box: its pi_g acts by its "
+                                "critic's best of them and its actor's own (0: HAC's actor); not pi_e's",
+                                low=0, high=4096)
+    search_target: str = _field(D.SEARCH_TARGET, "with --policy-search, what the top level's TD target bootstraps "
+                                "from: actor (DDPG's) or search (the same search at the next state)",
+                                choices=D.SEARCH_TARGETS)
     collect: str = _field(D.COLLECT, "serial (HAC's: collect an episode, then learn from it) or ahead (the next "
                           "episode is collected in a second process while this one's updates run, with the actors "
                           "from before them: a one-episode policy lag, for a second core)", choices=D.COLLECTS)

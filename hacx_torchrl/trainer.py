@@ -26,6 +26,7 @@ from hacx_torchrl.curiosity import CuriosityReward
 from hacx_torchrl.goal_env import GoalEnv
 from hacx_torchrl.hierarchy import Hierarchy, _is_int, _is_real
 from hacx_torchrl.loss import HACLoss
+from hacx_torchrl.policy_search import search_action
 from hacx_torchrl.replay import make_replay_buffer, make_replay_buffers
 from hacx_torchrl.rnd import RNDCurriculum
 from hacx_torchrl.transition import TransitionType
@@ -191,10 +192,10 @@ class _Learner:
 
     def __init__(self, actor, critic, *, q_bound: float, gamma: float, lr: float, clip_target: bool,
                  action_l2: float = 0.0, action_bounds: tuple | None = None, preact_l2: float = 0.0,
-                 target_margin: float = 0.0, actor_search: int = 0) -> None:
+                 target_margin: float = 0.0, actor_search: int = 0, policy_search: int = 0) -> None:
         self.loss = HACLoss(actor, critic, q_bound=q_bound, gamma=gamma, clip_target=clip_target,
                             action_l2=action_l2, action_bounds=action_bounds, preact_l2=preact_l2,
-                            target_margin=target_margin, actor_search=actor_search)
+                            target_margin=target_margin, actor_search=actor_search, policy_search=policy_search)
         self.actor_opt = torch.optim.Adam(actor.parameters(), lr=lr)
         self.critic_opt = torch.optim.Adam(critic.parameters(), lr=lr)
         self._actor, self._critic = actor.module, critic.module
@@ -231,7 +232,10 @@ class _Learner:
         inputs = [b[k] for k in self.actor_keys]
         with torch.no_grad():
             nxt = [b["next", k] for k in self.actor_keys]
-            next_q = self._critic(*nxt, self._actor(*nxt))
+            if self.loss.policy_search:  # the level acts by its critic's search (HierarchyConfig.policy_search)
+                next_q = search_action(self._actor, self._critic, nxt, self.loss.search_points)[0].unsqueeze(-1)
+            else:
+                next_q = self._critic(*nxt, self._actor(*nxt))
             target = (b["next", "reward"] + self._gamma * (~b["next", "no_bootstrap"]) * next_q).clamp(
                 self._low, self._high
             )
@@ -330,7 +334,9 @@ class Trainer:
                      action_l2=config.action_l2 if i == 0 else 0.0,  # primitive actions only (HER's penalty)
                      action_bounds=(lvl.action_low, lvl.action_high),
                      preact_l2=config.preact_l2, target_margin=config.target_margin,
-                     actor_search=config.actor_search if i == len(hierarchy.levels) - 1 > 0 else 0)  # a top that sets subgoals
+                     actor_search=config.actor_search if i == len(hierarchy.levels) - 1 > 0 else 0,  # a top that sets subgoals
+                     policy_search=hc.policy_search if i == len(hierarchy.levels) - 1 and hc.search_target == "search"
+                     else 0)  # the searching top level's target (HierarchyConfig.search_target)
             for i, lvl in enumerate(hierarchy.levels)
         ]
         top = hierarchy.levels[-1]

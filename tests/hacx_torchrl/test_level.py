@@ -10,7 +10,7 @@ import torch
 from tensordict import TensorDict
 
 import hacx_envs
-from hacx_torchrl import GoalActor, Hierarchy, HierarchyConfig, preset
+from hacx_torchrl import BoundedCritic, GoalActor, Hierarchy, HierarchyConfig, preset
 from toy import line_spec
 
 
@@ -35,6 +35,27 @@ def test_numpy_snapshot_matches_torch():
     fast = actor.numpy_snapshot()(s, g)
     ref = actor(torch.tensor(s, dtype=torch.float32), torch.tensor(g, dtype=torch.float32)).detach().numpy()
     np.testing.assert_allclose(fast, ref, rtol=1e-4, atol=1e-5)
+
+
+@pytest.mark.parametrize("heads, output, relative", [(1, "sigmoid", False), (2, "sigmoid", True), (2, "linear", True)])
+def test_critic_numpy_snapshot_matches_torch(heads, output, relative):
+    torch.manual_seed(0)
+    proj = (np.eye(3)[:, :2], np.array([0.5, -0.5])) if relative else None
+    critic = BoundedCritic(obs_dim=3, goal_dim=2, action_dim=2, q_bound=10, heads=heads, output=output, q_init=5.0,
+                           input_scale=[1, 2, 3, 4, 5, 6, 7] if relative else None,
+                           goal_projection=proj, action_projection=proj)
+    with torch.no_grad():
+        for p in critic.parameters():
+            p.normal_(0, 0.3 if relative else 0.2)  # about centred on the sigmoid (q_init = q_bound / 2): not flat, not saturated
+    s, g, a = (np.random.default_rng(i).normal(0, 3, (9, d)) for i, d in enumerate((3, 2, 2)))
+    ref = critic(*(torch.tensor(x, dtype=torch.float32) for x in (s, g, a)))[:, 0].detach().numpy()
+    got = critic.numpy_snapshot()(s, g, a)
+    assert got.shape == (9,) and np.ptp(ref) > 0.5  # not flat: the check can fail
+    np.testing.assert_allclose(got, ref, rtol=1e-4, atol=1e-4)
+    pi_e = BoundedCritic(obs_dim=3, goal_dim=0, action_dim=2, q_bound=10)  # no goal input
+    np.testing.assert_allclose(pi_e.numpy_snapshot()(s, a),
+                               pi_e(torch.tensor(s, dtype=torch.float32), torch.tensor(a, dtype=torch.float32))[:, 0]
+                               .detach().numpy(), rtol=1e-4, atol=1e-5)
 
 
 def test_input_scale_divides_the_input_in_torch_and_in_the_numpy_snapshot():

@@ -176,12 +176,14 @@ def _level_batch(n, obs_dim, goal_dim, action_dim, seed=0):
     return TensorDict(td, [n])
 
 
-@pytest.mark.parametrize("explore_head, clip, action_l2, preact_l2, margin, heads, search", [
-    (False, True, 0.0, 0.0, 0.0, 1, 0), (False, False, 0.0, 0.0, 0.0, 1, 0), (True, True, 0.0, 0.0, 0.0, 1, 0),
-    (False, True, 0.5, 0.0, 0.0, 1, 0), (False, True, 0.0, 0.3, 0.0, 1, 0), (False, True, 0.5, 0.3, 0.2, 1, 0),
-    (True, True, 0.0, 0.3, 0.2, 1, 0), (False, True, 0.0, 0.0, 0.0, 2, 0), (False, False, 0.5, 0.3, 0.2, 2, 0),
-    (False, True, 0.0, 0.0, 0.0, 1, 16), (False, True, 0.0, 0.3, 0.2, 2, 16), (True, True, 0.0, 0.0, 0.0, 1, 8)])
-def test_one_fast_update_gives_the_hacloss_update(explore_head, clip, action_l2, preact_l2, margin, heads, search):
+@pytest.mark.parametrize("explore_head, clip, action_l2, preact_l2, margin, heads, search, policy_search", [
+    (False, True, 0.0, 0.0, 0.0, 1, 0, 0), (False, False, 0.0, 0.0, 0.0, 1, 0, 0), (True, True, 0.0, 0.0, 0.0, 1, 0, 0),
+    (False, True, 0.5, 0.0, 0.0, 1, 0, 0), (False, True, 0.0, 0.3, 0.0, 1, 0, 0), (False, True, 0.5, 0.3, 0.2, 1, 0, 0),
+    (True, True, 0.0, 0.3, 0.2, 1, 0, 0), (False, True, 0.0, 0.0, 0.0, 2, 0, 0), (False, False, 0.5, 0.3, 0.2, 2, 0, 0),
+    (False, True, 0.0, 0.0, 0.0, 1, 16, 0), (False, True, 0.0, 0.3, 0.2, 2, 16, 0), (True, True, 0.0, 0.0, 0.0, 1, 8, 0),
+    (False, True, 0.0, 0.0, 0.0, 1, 0, 32), (False, True, 0.0, 0.3, 0.2, 2, 8, 32)])
+def test_one_fast_update_gives_the_hacloss_update(explore_head, clip, action_l2, preact_l2, margin, heads, search,
+                                                  policy_search):
     # Same weights, batch and (non-trivial) Adam state: one update through each path.
     import copy
 
@@ -194,7 +196,7 @@ def test_one_fast_update_gives_the_hacloss_update(explore_head, clip, action_l2,
     actor, critic = (lvl.explore_actor, lvl.explore_critic) if explore_head else (lvl.actor, lvl.critic)
     kw = dict(q_bound=3.0, gamma=0.98, lr=1e-2, clip_target=clip, action_l2=action_l2,
               action_bounds=(lvl.action_low, lvl.action_high), preact_l2=preact_l2, target_margin=margin,
-              actor_search=search)
+              actor_search=search, policy_search=policy_search)
     ref = _Learner(actor, critic, **kw)
     for s in range(3):  # some Adam state first, through the reference path
         ref.update(_level_batch(64, 6, 0 if explore_head else 3, 2, seed=10 + s))

@@ -55,6 +55,8 @@ TRAINING_CASES = [
     *[([f"--critic-heads={v}"], "--critic-heads must be in [1, 8], got") for v in ("0", "9")],
     (["--critic-heads=1.5"], "--critic-heads: invalid int value"),
     *[([f"--actor-search={v}"], "--actor-search must be in [0, 1024], got") for v in ("-1", "1025")],
+    *[([f"--policy-search={v}"], "--policy-search must be in [0, 4096], got") for v in ("-1", "4097")],
+    (["--search-target", "critic"], "--search-target"),
     *[([f"--preact-l2={v}"], "--preact-l2 must be >= 0 (a finite number)") for v in ("nan", "inf", "-0.1")],
     *[([f"--target-margin={v}"], "--target-margin must be in [0, 0.5] (a finite number)") for v in ("nan", "-0.1", "0.6")],
     *[([f"--explore-new-share={v}"], "--explore-new-share must be in [0, 1] (a finite number)") for v in ("nan", "1.5", "-0.1")],

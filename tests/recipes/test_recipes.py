@@ -133,7 +133,7 @@ def test_noise_random_and_pretrain_flags_reach_the_run(tmp_path):
             "--input-scale", "bounds", "--goal-input", "relative", "--explore-reward", "stored", "--subgoal-range", "0.5",
             "--penalty-goals", "also-subgoal", "--horizon", "4", "--top-horizon", "7", "--collect", "ahead",
             "--action-l2", "0.25", "--explore-new-share", "0.1", "--preact-l2", "0.001", "--target-margin", "0.01",
-            "--critic-heads", "2", "--actor-search", "8"]
+            "--critic-heads", "2", "--actor-search", "8", "--policy-search", "16", "--search-target", "search"]
     [config] = configs_from_args(parser, parser.parse_args(argv), "reacher")
     trainer = build_run(config, str(tmp_path / "run"))
     assert (trainer.rnd.update_steps, trainer.rnd.epsilon) == (50, 0.3)
@@ -152,6 +152,8 @@ def test_noise_random_and_pretrain_flags_reach_the_run(tmp_path):
     assert trainer.explorer.loss.target_bounds == (-7.0, 0.0)  # pi_e keeps HAC's clip
     assert [lr.loss.heads for lr in trainer.learners] == [2, 2] and trainer.explorer.loss.heads == 1
     assert [lr.loss.actor_search for lr in trainer.learners] == [0, 8] and trainer.explorer.loss.actor_search == 0
+    assert [lr.loss.policy_search for lr in trainer.learners] == [0, 16] and trainer.agent.config.policy_search == 16
+    assert trainer.agent.config.search_target == "search"
     assert trainer.config.explore_new_share == 0.1
     assert trainer.agent.levels[0].action_range is None and top.action_range[2].tolist() == [0.5] * 4
     assert top.explore_actor.module.action_range[2].tolist() == [0.5] * 4  # pi_e proposes in the same box
@@ -178,6 +180,8 @@ def test_noise_random_and_pretrain_flags_reach_the_run(tmp_path):
     assert build_run(defaults, str(tmp_path / "default")).learners[1].loss.target_margin == D.TARGET_MARGIN == 0.0
     assert build_run(defaults, str(tmp_path / "default")).learners[1].loss.heads == D.CRITIC_HEADS == 1  # HAC's
     assert build_run(defaults, str(tmp_path / "default")).learners[1].loss.actor_search == D.ACTOR_SEARCH == 0
+    assert build_run(defaults, str(tmp_path / "default")).learners[1].loss.policy_search == D.POLICY_SEARCH == 0
+    assert build_run(defaults, str(tmp_path / "default")).agent.config.search_target == D.SEARCH_TARGET == "actor"
     assert build_run(defaults, str(tmp_path / "default")).config.explore_new_share == D.EXPLORE_NEW_SHARE == 0.0
     assert {lvl.horizon for lvl in build_run(defaults, str(tmp_path / "default")).agent.levels} == {D.HORIZON}
     assert (RNDCurriculum(input_low=[0.0], input_high=[1.0]).update_steps, defaults.rnd_epsilon) == (500, 0.5)
@@ -187,7 +191,7 @@ def test_noise_random_and_pretrain_flags_reach_the_run(tmp_path):
                          "rnd_update_steps", "rnd_epsilon", "explore_critic", "input_scale", "goal_input",
                          "explore_reward", "subgoal_range", "penalty_goals", "top_horizon", "collect",
                          "action_l2", "explore_new_share", "preact_l2", "target_margin",
-                         "critic_heads", "actor_search")}
+                         "critic_heads", "actor_search", "policy_search", "search_target")}
     (tmp_path / "old").mkdir()
     (tmp_path / "old" / "config.json").write_text(json.dumps(old))
     _claim(parser, str(tmp_path / "old"), defaults, resume=True)  # no SystemExit
@@ -202,6 +206,7 @@ def test_noise_random_and_pretrain_flags_reach_the_run(tmp_path):
     assert rebuilt.config.explore_new_share == 0.0  # and uniform batches
     assert rebuilt.agent.levels[-1].critic.module.heads == 1  # one critic then
     assert rebuilt.learners[-1].loss.actor_search == 0  # and DDPG's actor alone
+    assert rebuilt.agent.config.policy_search == 0  # acting with it
     assert rebuilt.config.preact_l2 == 0.0 and rebuilt.learners[0].loss.target_bounds[0] == -defaults.horizon
 
 
