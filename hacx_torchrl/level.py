@@ -166,6 +166,10 @@ def _numpy(t: torch.Tensor | None) -> np.ndarray | None:
     return None if t is None else t.detach().cpu().double().numpy().copy()
 
 
+def _numpy_relative(x: np.ndarray, obs: np.ndarray, mat: np.ndarray | None, off: np.ndarray | None) -> np.ndarray:
+    return x if mat is None else x - (obs @ mat + off)  # :func:`_relative` in numpy
+
+
 class _NumpyActor:
     def __init__(self, actor: GoalActor) -> None:
         self.layers = _numpy_layers(actor.net)
@@ -176,9 +180,8 @@ class _NumpyActor:
         self.low, self.high, self.action_range = _numpy(actor.low), _numpy(actor.high), actor.action_range
 
     def __call__(self, observation: np.ndarray, goal: np.ndarray | None) -> np.ndarray:
-        if self.goal_dim and self.goal_proj is not None:
-            goal = goal - (observation @ self.goal_proj + self.goal_proj_offset)
-        x = observation if self.goal_dim == 0 else np.concatenate([observation, goal], -1)
+        x = observation if self.goal_dim == 0 else np.concatenate(
+            [observation, _numpy_relative(goal, observation, self.goal_proj, self.goal_proj_offset)], -1)
         if self.in_scale is not None:
             x = x / self.in_scale
         z = _numpy_mlp(self.layers, x)
@@ -302,10 +305,9 @@ class _NumpyCritic:
 
     def __call__(self, observation: np.ndarray, *inputs: np.ndarray) -> np.ndarray:
         *goal, action = inputs
-        if goal and self.goal_proj is not None:
-            goal = [goal[0] - (observation @ self.goal_proj + self.goal_proj_offset)]
-        if self.action_proj is not None:
-            action = action - (observation @ self.action_proj + self.action_proj_offset)
+        if goal:
+            goal = [_numpy_relative(goal[0], observation, self.goal_proj, self.goal_proj_offset)]
+        action = _numpy_relative(action, observation, self.action_proj, self.action_proj_offset)
         x = np.concatenate([observation, *goal, action], -1)
         if self.in_scale is not None:
             x = x / self.in_scale

@@ -12,7 +12,7 @@ from torchrl.objectives import DDPGLoss, ValueEstimators
 from torchrl.objectives.utils import distance_loss
 from torchrl.objectives.value import TD0Estimator
 
-from hacx_torchrl.policy_search import search_action, search_points
+from hacx_torchrl.policy_search import best_of, search_action, search_points
 
 __all__ = ["HACLoss"]
 
@@ -38,12 +38,9 @@ def best_candidate(actor, critic, inputs: list[torch.Tensor], n: int, *,
     """``(Q, action)`` of ``critic``'s best of ``n`` actions drawn uniformly in ``actor``'s box
     (``GoalActor.box``) per row of ``inputs`` (the actor's input tensors): ``[rows]``, ``[rows, dim]``.
     One ``torch.rand`` call (``generator``, or torch's global one)."""
-    flat = [x.repeat(n, 1) for x in inputs]  # candidate-major: row i of candidate k at k * rows + i
-    low, high = actor.box(flat[0])
-    candidates = low + torch.rand(low.shape, generator=generator, device=low.device) * (high - low)
-    rows = inputs[0].shape[0]
-    q_best, k = critic(*flat, candidates).reshape(n, rows).max(0)
-    return q_best, candidates.reshape(n, rows, -1)[k, torch.arange(rows, device=low.device)]
+    low, high = actor.box(inputs[0])
+    u = torch.rand((n, *low.shape), generator=generator, device=low.device)
+    return best_of(critic, inputs, low + u * (high - low))
 
 
 class HACLoss(DDPGLoss):

@@ -24,7 +24,7 @@ import torch
 
 from hacx_torchrl.level import action_box
 
-__all__ = ["search_points", "search_action", "SearchPolicy"]
+__all__ = ["search_points", "best_of", "search_action", "SearchPolicy"]
 
 _PRIMES = (2, 3, 5, 7, 11, 13, 17, 19, 23, 29, 31, 37, 41, 43, 47, 53)
 
@@ -52,17 +52,23 @@ def search_points(n: int, dim: int) -> np.ndarray:
 
 
 @torch.no_grad()
+def best_of(critic, inputs: list[torch.Tensor], candidates: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+    """``(Q, action)`` ``[rows]``, ``[rows, dim]``: per row of ``inputs`` (the actor's input tensors),
+    ``critic``'s best of ``candidates`` (``[k, rows, dim]``); ties go to the first."""
+    k, rows = candidates.shape[:2]
+    flat = [x.repeat(k, 1) for x in inputs]  # candidate-major: row i of candidate j at j * rows + i
+    q_best, j = critic(*flat, candidates.reshape(k * rows, -1)).reshape(k, rows).max(0)
+    return q_best, candidates[j, torch.arange(rows, device=candidates.device)]
+
+
+@torch.no_grad()
 def search_action(actor, critic, inputs: list[torch.Tensor], points: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
     """``(Q, action)`` ``[rows]``, ``[rows, dim]``: per row of ``inputs`` (the actor's input tensors),
     ``critic``'s best of ``actor``'s own action and ``points`` (``[n, dim]`` in ``[0, 1)``) mapped
     into ``actor``'s box (``GoalActor.box``). Ties go to the actor's action."""
-    rows, n = inputs[0].shape[0], points.shape[0]
-    flat = [x.repeat(n + 1, 1) for x in inputs]  # candidate-major: row i of candidate k at k * rows + i
     low, high = actor.box(inputs[0])
     grid = low + points.to(low).unsqueeze(1) * (high - low)  # [n, rows, dim]
-    candidates = torch.cat([actor(*inputs).unsqueeze(0), grid], 0)  # the actor's own first
-    q_best, k = critic(*flat, candidates.reshape((n + 1) * rows, -1)).reshape(n + 1, rows).max(0)
-    return q_best, candidates[k, torch.arange(rows, device=low.device)]
+    return best_of(critic, inputs, torch.cat([actor(*inputs).unsqueeze(0), grid], 0))  # the actor's own first
 
 
 class SearchPolicy:
