@@ -155,20 +155,25 @@ class TrainerConfig:
         return self
 
 
-def exploration_batch(batch: TensorDictBase, rnd: RNDCurriculum, *, stored: bool = False) -> TensorDictBase:
+def exploration_batch(batch: TensorDictBase, rnd: RNDCurriculum, *, stored: bool = False,
+                      new: torch.Tensor | None = None) -> TensorDictBase:
     """HACx's Future/Present Exploration MDP rewards for pi_e, by default recomputed with the current RND phase.
 
     Hindsight-action rows get 0 if the state reached is "new", else -1, and stop
     bootstrapping where new (reaching a new region ends the exploration task, like a
     goal: this project's choice, the paper's UMDP convention); subgoal-test rows keep
     their penalty -H. With ``stored=True`` the rows' own ``rnd.out_keys[0]`` (written by
-    ``rnd`` when they were stored, ``TrainerConfig.explore_reward="stored"``) is used instead.
+    ``rnd`` when they were stored, ``TrainerConfig.explore_reward="stored"``) is used instead;
+    with ``new`` (bool, one per row) that judgement is given and ``rnd`` is not called.
     """
     penalty = (batch.get("transition_type") == int(TransitionType.SUBGOAL_TEST)).unsqueeze(-1)
     reward = batch.get(("next", "reward"))
-    if not stored:
-        batch = rnd(batch)  # the curriculum's replay path
-    r_new = batch.get(rnd.out_keys[0]).to(reward.device)  # the RND may sit on another device
+    if new is not None:  # judged already (the Trainer's per-phase cache)
+        r_new = new.to(reward.device).float().sub(1.0).reshape(reward.shape)
+    else:
+        if not stored:
+            batch = rnd(batch)  # the curriculum's replay path
+        r_new = batch.get(rnd.out_keys[0]).to(reward.device)  # the RND may sit on another device
     batch.set(("next", "reward"), torch.where(penalty, reward, r_new))
     batch.set(("next", "no_bootstrap"), penalty | (r_new == 0))
     return batch
@@ -361,7 +366,7 @@ class Trainer:
         if self.rnd is not None:
             self._goal_map = self.rnd_goal_map()
         self._rnd_pending = 0  # stored episodes not yet counted by the RND curriculum
-        self._paying: tuple[int, torch.Tensor] | None = None  # (RND phase, which of pi_e's slots pay it then)
+        self._new: tuple[int, torch.Tensor] | None = None  # (RND phase, which of pi_e's slots reach "new" then)
         self._unjudged: list[torch.Tensor] = []  # pi_e's slots written since they were last judged
         self._pool: ThreadPoolExecutor | None = None  # learn()'s threads, made at first use
         self.episode = 0  # training episodes done
@@ -455,9 +460,10 @@ class Trainer:
                     rows = td[keep]
                     if self.config.explore_reward == "stored":
                         rows = self.rnd(rows)  # judged now, by this phase's predictor (updated in learn())
-                    slots = self.explore_buffer.extend(rows.to(self.device))
-                    if self.config.explore_new_share:
-                        self._unjudged.append(slots)
+                    if self._new is not None:  # until the first judgement every row is judged anyway
+                        self._unjudged.append(self.explore_buffer.extend(rows.to(self.device)))
+                    else:
+                        self.explore_buffer.extend(rows.to(self.device))
                 self.rnd.record(visited)
                 self._rnd_pending += part["episodes"].numel()  # counted (and a phase ended) in learn()
 
@@ -526,9 +532,10 @@ class Trainer:
             out = self._end_rnd_episodes()
             if explore:
                 rb, idx = idx_e
-                if pick_e is not None:  # after the RND update: the rows that pay pi_e now
+                new = self._judge(rb)  # after the RND update: which rows reach "new" now
+                if pick_e is not None:
                     idx = self._with_paying_rows(rb, idx, pick_e)
-                rows = exploration_batch(_gather(rb, idx), self.rnd, stored=cfg.explore_reward == "stored")
+                rows = exploration_batch(_gather(rb, idx), self.rnd, new=new[idx.reshape(-1)])
                 # share of sampled rows that reached a "new" state: pi_e's only positive signal
                 new = float((rows.get(("next", "reward")) == 0).float().mean())
                 out.update({**self._run_updates("explore", self.explorer, None, rows), "new_frac/explore": new})
@@ -551,27 +558,36 @@ class Trainer:
         n = min(len(rb), self.config.batch_size)
         return rb, torch.randint(0, len(rb), (self.config.updates, n), device=rb.storage.device)
 
-    def _with_paying_rows(self, rb, idx: torch.Tensor, pick: torch.Tensor) -> torch.Tensor:
-        """``idx`` with its first ``explore_new_share`` of each batch's columns replaced by rows that pay pi_e.
+    def _judge(self, rb) -> torch.Tensor:
+        """Per slot of pi_e's buffer ``rb``: does the row's state reached count as new (its reward 0)
+        under ``explore_reward``'s rule? A bool tensor ``[max_size]``, valid up to ``len(rb)``.
 
-        ``pick`` (uniform in [0, 1), the shape of ``idx``) chooses among those rows. The paying rows are the
-        hindsight actions whose reward under ``explore_reward``'s rule is 0 (a new state reached).
+        A row's judgement changes only when the RND phase does (the predictor is frozen within a
+        phase; a stored reward never changes): every row is judged once per phase, and then only
+        the rows written since. The same values as judging each sampled batch (``exploration_batch``
+        without ``new``), at ~1/40 of the RND forward passes of a learning step's 40 batches.
         """
         n, stored = len(rb), self.config.explore_reward == "stored"
-        # A row's reward changes only when the RND phase does (its predictor is frozen within a
-        # phase): judge every row once per phase, and then only the rows written since.
-        if self._paying is None or self._paying[0] != self.rnd.phase:
-            self._paying = (self.rnd.phase, torch.zeros(rb.storage.max_size, dtype=torch.bool, device=idx.device))
-            slots = torch.arange(n, device=idx.device)
+        if self._new is None or self._new[0] != self.rnd.phase:
+            self._new = (self.rnd.phase, torch.zeros(rb.storage.max_size, dtype=torch.bool, device=rb.storage.device))
+            slots = torch.arange(n, device=rb.storage.device)
         else:
-            slots = torch.cat(self._unjudged) if self._unjudged else idx.new_zeros(0)
+            slots = torch.cat(self._unjudged) if self._unjudged else torch.zeros(0, dtype=torch.long)
         self._unjudged = []
         if len(slots):
             keys = ["transition_type", ("next", "reward"), *(self.rnd.out_keys if stored else self.rnd.in_keys)]
             rows = exploration_batch(rb.storage.get(slots).select(*keys), self.rnd, stored=stored)
             ha = rows.get("transition_type") == int(TransitionType.HINDSIGHT_ACTION)
-            self._paying[1][slots] = (ha & (rows.get(("next", "reward")).reshape(-1) == 0)).to(idx.device)
-        paying = torch.nonzero(self._paying[1][:n]).reshape(-1)
+            self._new[1][slots] = (ha & (rows.get(("next", "reward")).reshape(-1) == 0)).to(self._new[1].device)
+        return self._new[1]
+
+    def _with_paying_rows(self, rb, idx: torch.Tensor, pick: torch.Tensor) -> torch.Tensor:
+        """``idx`` with its first ``explore_new_share`` of each batch's columns replaced by rows that pay pi_e.
+
+        ``pick`` (uniform in [0, 1), the shape of ``idx``) chooses among those rows. The paying rows are the
+        hindsight actions whose reward under ``explore_reward``'s rule is 0 (a new state reached, :meth:`_judge`).
+        """
+        paying = torch.nonzero(self._judge(rb)[:len(rb)]).reshape(-1).to(idx.device)
         if not len(paying):
             return idx
         k = round(self.config.explore_new_share * idx.shape[1])

@@ -321,29 +321,43 @@ def test_explore_new_share_puts_that_share_of_paying_rows_in_each_batch(tmp_path
         TrainerConfig(explore_new_share=1.5)
 
 
-def test_paying_rows_judged_incrementally_match_a_full_judgement(tmp_path, monkeypatch):
-    # The cache judges each row once per RND phase; after new rows and after a phase end it must
-    # say what judging every row afresh says.
-    t = make_trainer(tmp_path, "hacx", phase_episodes=2)
-    t.config.explore_new_share = 0.5
+@pytest.mark.parametrize("explore_reward", ["current", "stored"])
+def test_rows_judged_incrementally_match_a_full_judgement(tmp_path, monkeypatch, explore_reward):
+    # The cache (Trainer._judge) judges each of pi_e's rows once per RND phase; after new rows
+    # and after a phase end it must say what judging every row afresh says, and learn() must
+    # give pi_e's batches the rewards that exploration_batch computes from the RND itself.
+    from hacx_torchrl.trainer import _gather
+
+    t = make_trainer(tmp_path, "hacx", phase_episodes=2, explore_reward=explore_reward)
+    t.config.updates, t.config.batch_size, t.config.pretrain_episodes, t.config.min_buffer = 2, 16, 0, 1
     rb = t.explore_buffer
-    idx, pick = torch.zeros(1, 4, dtype=torch.long), torch.rand(1, 4)
     threshold = {"x": 0.0}  # a row is new where its next state's x is above the threshold
     monkeypatch.setattr(t.rnd, "_apply_transform", lambda x: (x[..., 0] > threshold["x"]).float().sub(1).unsqueeze(-1))
+    seen = []
+    run_updates = t._run_updates
+    monkeypatch.setattr(t, "_run_updates", lambda name, *a: seen.append((name, a[-1].clone())) or run_updates(name, *a))
 
     def fresh():
-        saved, t._paying, t._unjudged = t._paying, None, []
-        t._with_paying_rows(rb, idx, pick)
-        out, t._paying = t._paying[1][:len(rb)].clone(), saved
+        saved, t._new, t._unjudged = t._new, None, []
+        t._judge(rb)
+        out, t._new = t._new[1][:len(rb)].clone(), saved
         return out
 
+    paid = 0
     for step in range(4):
         t.store(t.collector.rollout())
         if step == 2:  # a phase ends and the predictor changes: every row is judged again
             threshold["x"] = 1.0
             t.rnd.end_episode(2)
         pending = list(t._unjudged)
-        t._with_paying_rows(rb, idx, pick)
+        seen.clear()
+        t.learn()
         assert pending or step == 0
-        torch.testing.assert_close(t._paying[1][:len(rb)], fresh())
-    assert t._paying[0] == t.rnd.phase and 0 < int(t._paying[1].sum()) < len(rb)
+        torch.testing.assert_close(t._new[1][:len(rb)], fresh())
+        [rows] = [r for name, r in seen if name == "explore"]
+        ref = exploration_batch(_gather(rb, rows.get("index")), t.rnd, stored=explore_reward == "stored")
+        assert torch.equal(rows.get(("next", "reward")), ref.get(("next", "reward")))
+        assert torch.equal(rows.get(("next", "no_bootstrap")), ref.get(("next", "no_bootstrap")))
+        paid += int((rows.get(("next", "reward")) == 0).sum())
+    assert paid > 0  # the batches held rows that pay pi_e: the comparison is not of all -1
+    assert t._new[0] == t.rnd.phase and 0 < int(t._new[1].sum()) < len(rb)
