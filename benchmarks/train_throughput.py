@@ -36,6 +36,7 @@ from __future__ import annotations
 
 import argparse
 import atexit
+import dataclasses
 import json
 import os
 import signal
@@ -94,6 +95,8 @@ def worker(method: str, seed: int, learn_threads: int | None, collect: str | Non
     args = parser.parse_args(argv)
     if hasattr(experiment, "configs_from_args"):  # this code: a resolved RunConfig per seed
         (config,) = experiment.configs_from_args(parser, args, "four_rooms")
+        # HAC's update, as 40fdd22 runs it (its parser has no flags for the ant's saturation options)
+        config = dataclasses.replace(config, preact_l2=0.0, target_margin=0.0)
         trainer = experiment.build_run(config, os.path.join(run_dir, "run"), progress=False,
                                        learn_threads=args.learn_threads)
     else:  # 40fdd22: the namespace itself

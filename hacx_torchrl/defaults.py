@@ -105,8 +105,14 @@ ACTION_L2 = 0.0
 # Why options: a saturated tanh or a sigmoid critic whose targets are all -H gets no gradient
 # back (docs/results.md "Why the ant stalls on some seeds"); z's penalty has a gradient 2 z that
 # grows with the saturation, and the margin bounds the critic's logit by ln((1 - m) / m).
-PREACT_L2 = 0.0
-TARGET_MARGIN = 0.0
+PREACT_L2 = 0.0  # HAC's; the ant's default is ANT_PREACT_L2 (WALKER_DEFAULTS)
+TARGET_MARGIN = 0.0  # HAC's; the ant's default is ANT_TARGET_MARGIN
+# The ant's (session 18): on the paper's diagonal four rooms (3 levels, 2,000 episodes) they took
+# HACx seeds 2, 3 and 4 to >= 50 % greedy success, seeds that never left the start room without
+# them, and HAC's learning seeds 0 and 1 to 50 % 200-500 episodes earlier (docs/results.md,
+# "Saturation penalties in full runs").
+ANT_PREACT_L2 = 0.001
+ANT_TARGET_MARGIN = 0.01
 MIN_BUFFER = 250  # HAC: a level learns once its buffer holds more
 EVAL_EVERY = 100  # HAC: training episodes between tests
 TEST_EPISODES = 50  # the paper (HAC: 100)
@@ -157,9 +163,11 @@ DOMAIN_DEFAULTS: dict[str, dict] = {
 # pre-training): with them the 3-level ant reacher learns (HAC 46 %, HACx 58 % at 500
 # episodes), with HAC's final ones (noise 0.2, random 0.3, pre-training 25/30) it did not
 # (2 % at 400); HACx's growing noise would give level 1's subgoals the velocity noise that
-# keeps level 0 from walking (docs/algorithm.md "Exploration settings"). The point keeps the
-# presets' and HAC's final settings, which learned on it. Explicit flags override these.
+# keeps level 0 from walking (docs/algorithm.md "Exploration settings"). The ant also gets the
+# saturation options (ANT_PREACT_L2, ANT_TARGET_MARGIN, above). The point keeps the presets' and
+# HAC's final settings and no saturation options, which learned on it. Explicit flags override these.
 WALKER_DEFAULTS: dict[str, dict] = {
-    "ant": dict(noise=[0.1], random_action_prob=0.2, pretrain=0),
+    "ant": dict(noise=[0.1], random_action_prob=0.2, pretrain=0, preact_l2=ANT_PREACT_L2,
+                target_margin=ANT_TARGET_MARGIN),
     "point": dict(),
 }

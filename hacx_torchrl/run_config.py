@@ -88,10 +88,12 @@ class RunConfig:
               f"(default: {D.ACTION_L2}, HAC's: none; it delays the actor's saturation, measured not to undo it)", low=0.0)
     preact_l2: float | None = _field(
         None, f"weight of a penalty on every level's actor tanh argument z, mean(z ** 2) in its loss (default: "
-              f"{D.PREACT_L2}, HAC's: none; its gradient grows as the tanh saturates)", low=0.0)
+              f"ant {D.ANT_PREACT_L2}; point {D.PREACT_L2}, HAC's: none; its gradient grows as the tanh saturates)",
+        low=0.0)
     target_margin: float | None = _field(
-        None, f"every level's clipped TD targets lie in [-(1 - m) H, 0] (default: {D.TARGET_MARGIN}, HAC's; "
-              "a margin keeps the sigmoid critics' logits finite where every target is -H)", low=0.0, high=0.5)
+        None, f"every level's clipped TD targets lie in [-(1 - m) H, 0] (default: ant {D.ANT_TARGET_MARGIN}; point "
+              f"{D.TARGET_MARGIN}, HAC's; a margin keeps the sigmoid critics' logits finite where every target is -H)",
+        low=0.0, high=0.5)
     subgoal_velocity: str | None = _field(
         None, "velocity targets in the subgoals (default: the walker's: ant on, HAC's (x, y, z, vx, vy); point off); "
               "ant off = (x, y, z)", choices=("on", "off"))

@@ -372,17 +372,23 @@ def test_ant_defaults_are_the_settings_that_learned_and_point_keeps_the_presets(
 
     ant = resolve(["--walker", "ant", "--method", method, "--levels", "1" if method == "rnd" else "3"])
     assert (ant.noise, ant.random_action_prob, ant.pretrain) == ((0.1,), 0.2, 0)  # HAC's 2019 settings
+    assert (ant.preact_l2, ant.target_margin) == (0.001, 0.01)  # the saturation options (session 18)
     trainer = build_run(ant, str(tmp_path / "ant"))
     assert all(lvl.noise == 0.1 and lvl.random_action_prob == 0.2 for lvl in trainer.agent.levels)
     assert trainer.config.pretrain_episodes == 0
+    assert all(lr.loss.preact_l2 == 0.001 and lr.loss.target_margin == 0.01 for lr in trainer.learners)
     point = resolve(["--walker", "point", "--method", method, "--levels", "1" if method == "rnd" else "3"])
     assert (point.noise, point.random_action_prob, point.pretrain) == (None, None, 30)
+    assert (point.preact_l2, point.target_margin) == (None, None)
     expected = preset(method, levels=1 if method == "rnd" else 3)
     trainer = build_run(point, str(tmp_path / "point"))
     assert [lvl.noise for lvl in trainer.agent.levels] == expected.per_level("noise")
+    assert all(lr.loss.preact_l2 == 0 and lr.loss.target_margin == 0 for lr in trainer.learners)  # HAC's
     # HAC's final settings stay reachable by flags
     final = resolve(["--walker", "ant", "--noise", "0.2", "--random-action-prob", "0.3", "--pretrain", "30"])
     assert (final.noise, final.random_action_prob, final.pretrain) == ((0.2,), 0.3, 30)
+    off = resolve(["--walker", "ant", "--preact-l2", "0", "--target-margin", "0"])  # HAC's update, by flags
+    assert (off.preact_l2, off.target_margin, off.noise) == (0.0, 0.0, (0.1,))
 
 
 def test_resume_keeps_the_saved_exploration_settings(tmp_path):
@@ -398,6 +404,7 @@ def test_resume_keeps_the_saved_exploration_settings(tmp_path):
     args = parser.parse_args(["--walker", "ant", "--out", str(tmp_path / "old"), "--resume"])
     [config] = configs_from_args(parser, args, "four_rooms")
     assert (config.noise, config.random_action_prob, config.pretrain) == (None, None, 30)
+    assert (config.preact_l2, config.target_margin) == (None, None)  # not the ant's new defaults: HAC's 0, 0
     assert config.rooms == "diagonal"  # four rooms before --rooms existed: the paper's task
 
 
