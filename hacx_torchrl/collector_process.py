@@ -52,7 +52,7 @@ class CollectorProcess:
             raise TypeError(f"CollectorProcess: needs a HierarchicalCollector, got {type(collector).__name__}")
         ctx = mp.get_context("fork")  # the copy inherits the env; nothing is pickled to start it
         self._conn, child = ctx.Pipe()
-        self._proc = ctx.Process(target=_serve, args=(collector, child), daemon=True, name="hacx-collector")
+        self._proc = ctx.Process(target=_serve, args=(collector, child, self._conn), daemon=True, name="hacx-collector")
         self._proc.start()
         child.close()
         self._pending = False
@@ -101,7 +101,10 @@ class CollectorProcess:
         self.close()
 
 
-def _serve(collector: HierarchicalCollector, conn) -> None:
+def _serve(collector: HierarchicalCollector, conn, learner_end) -> None:
+    # The fork copied the learner's end of the pipe: close it here, or a learner killed by a
+    # signal leaves that copy open, recv() never sees EOF and this process waits forever.
+    learner_end.close()
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C is the learner's to handle; it closes us
     import torch
 

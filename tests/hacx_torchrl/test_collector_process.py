@@ -158,3 +158,45 @@ def test_collect_ahead_trains_through_the_process(tmp_path):
 def test_bad_collect_value():
     with pytest.raises(ValueError, match="TrainerConfig.collect must be 'serial' or 'ahead'"):
         TrainerConfig(collect="parallel")
+
+
+def test_the_process_exits_when_its_learner_is_killed(tmp_path):
+    # A learner killed by a signal (SIGKILL: no close(), no daemon clean-up) must not leave its
+    # collector process behind, waiting for a request that never comes.
+    import os
+    import signal
+    import subprocess
+    import sys
+    import time
+
+    script = tmp_path / "learner.py"
+    script.write_text(
+        "import sys, time, torch, hacx_envs\n"
+        "from hacx_torchrl import GoalEnv, Hierarchy, HierarchicalCollector, preset\n"
+        "from hacx_torchrl.collector_process import CollectorProcess\n"
+        "env = GoalEnv(hacx_envs.load('point', 'reacher', task_kwargs={'random': 0}))\n"
+        "agent = Hierarchy(preset('hac', levels=2, horizon=5), env.hierarchy_spec)\n"
+        "proc = CollectorProcess(HierarchicalCollector(env, agent, frames_per_batch=1))\n"
+        "print(proc._proc.pid, flush=True)\n"
+        "time.sleep(600)\n"
+    )
+    learner = subprocess.Popen([sys.executable, str(script)], stdout=subprocess.PIPE, text=True,
+                               env={**os.environ, "OMP_NUM_THREADS": "1"})
+    child = int(learner.stdout.readline())
+
+    def alive(pid):  # a zombie has exited: only its parent has not reaped it yet
+        try:
+            with open(f"/proc/{pid}/stat") as f:
+                return f.read().rsplit(")", 1)[1].split()[0] != "Z"
+        except FileNotFoundError:
+            return False
+
+    assert alive(child)
+    learner.send_signal(signal.SIGKILL)
+    learner.wait()
+    deadline = time.monotonic() + 30
+    while alive(child) and time.monotonic() < deadline:
+        time.sleep(0.1)
+    if alive(child):
+        os.kill(child, signal.SIGKILL)
+        pytest.fail("the collector process outlived its killed learner")
