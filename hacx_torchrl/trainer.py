@@ -460,10 +460,9 @@ class Trainer:
                     rows = td[keep]
                     if self.config.explore_reward == "stored":
                         rows = self.rnd(rows)  # judged now, by this phase's predictor (updated in learn())
+                    slots = self.explore_buffer.extend(rows.to(self.device))
                     if self._new is not None:  # until the first judgement every row is judged anyway
-                        self._unjudged.append(self.explore_buffer.extend(rows.to(self.device)))
-                    else:
-                        self.explore_buffer.extend(rows.to(self.device))
+                        self._unjudged.append(slots)
                 self.rnd.record(visited)
                 self._rnd_pending += part["episodes"].numel()  # counted (and a phase ended) in learn()
 
@@ -532,10 +531,10 @@ class Trainer:
             out = self._end_rnd_episodes()
             if explore:
                 rb, idx = idx_e
-                new = self._judge(rb)  # after the RND update: which rows reach "new" now
+                judged = self._judge(rb)  # after the RND update: which rows reach "new" now
                 if pick_e is not None:
-                    idx = self._with_paying_rows(rb, idx, pick_e)
-                rows = exploration_batch(_gather(rb, idx), self.rnd, new=new[idx.reshape(-1)])
+                    idx = self._with_paying_rows(judged[:len(rb)], idx, pick_e)
+                rows = exploration_batch(_gather(rb, idx), self.rnd, new=judged[idx.reshape(-1)])
                 # share of sampled rows that reached a "new" state: pi_e's only positive signal
                 new = float((rows.get(("next", "reward")) == 0).float().mean())
                 out.update({**self._run_updates("explore", self.explorer, None, rows), "new_frac/explore": new})
@@ -567,12 +566,12 @@ class Trainer:
         the rows written since. The same values as judging each sampled batch (``exploration_batch``
         without ``new``), at ~1/40 of the RND forward passes of a learning step's 40 batches.
         """
-        n, stored = len(rb), self.config.explore_reward == "stored"
+        n, stored, device = len(rb), self.config.explore_reward == "stored", rb.storage.device
         if self._new is None or self._new[0] != self.rnd.phase:
-            self._new = (self.rnd.phase, torch.zeros(rb.storage.max_size, dtype=torch.bool, device=rb.storage.device))
-            slots = torch.arange(n, device=rb.storage.device)
+            self._new = (self.rnd.phase, torch.zeros(rb.storage.max_size, dtype=torch.bool, device=device))
+            slots = torch.arange(n, device=device)
         else:
-            slots = torch.cat(self._unjudged) if self._unjudged else torch.zeros(0, dtype=torch.long)
+            slots = torch.cat(self._unjudged) if self._unjudged else torch.zeros(0, dtype=torch.long, device=device)
         self._unjudged = []
         if len(slots):
             keys = ["transition_type", ("next", "reward"), *(self.rnd.out_keys if stored else self.rnd.in_keys)]
@@ -581,13 +580,14 @@ class Trainer:
             self._new[1][slots] = (ha & (rows.get(("next", "reward")).reshape(-1) == 0)).to(self._new[1].device)
         return self._new[1]
 
-    def _with_paying_rows(self, rb, idx: torch.Tensor, pick: torch.Tensor) -> torch.Tensor:
+    def _with_paying_rows(self, judged: torch.Tensor, idx: torch.Tensor, pick: torch.Tensor) -> torch.Tensor:
         """``idx`` with its first ``explore_new_share`` of each batch's columns replaced by rows that pay pi_e.
 
         ``pick`` (uniform in [0, 1), the shape of ``idx``) chooses among those rows. The paying rows are the
-        hindsight actions whose reward under ``explore_reward``'s rule is 0 (a new state reached, :meth:`_judge`).
+        hindsight actions whose reward under ``explore_reward``'s rule is 0 (a new state reached): ``judged``,
+        :meth:`_judge`'s mask over the buffer's rows.
         """
-        paying = torch.nonzero(self._judge(rb)[:len(rb)]).reshape(-1).to(idx.device)
+        paying = torch.nonzero(judged).reshape(-1).to(idx.device)
         if not len(paying):
             return idx
         k = round(self.config.explore_new_share * idx.shape[1])
