@@ -45,6 +45,7 @@ FORMAT = 2  # 1: torchrl's dumps (pickled prefetch queue), no manifest
 LATEST, PREVIOUS = "checkpoint", "checkpoint.prev"
 _TMP, _TRASH, _OLD = "checkpoint.tmp", "checkpoint.trash", "checkpoint.old"
 MANIFEST, STATE = "manifest.json", "state.pt"
+_RESCANS = 5  # scans of a run folder whose checkpoints are renamed while read, before its faults count
 
 
 class CheckpointError(RuntimeError):
@@ -146,16 +147,18 @@ def verify(path: str) -> dict:
         files = manifest["files"]
         if manifest.get("format") != FORMAT:
             raise CheckpointError(f"{mpath}: format {manifest.get('format')!r}, this version reads {FORMAT}")
-    except (ValueError, KeyError, TypeError) as e:
+    except (OSError, ValueError, KeyError, TypeError) as e:
         raise CheckpointError(f"{mpath} is unreadable ({type(e).__name__}: {e})") from None
     for rel, want in files.items():
         file = os.path.join(path, rel)
-        if not os.path.isfile(file):
-            raise CheckpointError(f"{file} is missing")
-        size = os.path.getsize(file)
-        if size != want["bytes"]:
-            raise CheckpointError(f"{file} has {size} bytes, the manifest says {want['bytes']} (truncated?)")
-        if _sha256(file) != want["sha256"]:
+        try:
+            size = os.path.getsize(file)
+            if size != want["bytes"]:
+                raise CheckpointError(f"{file} has {size} bytes, the manifest says {want['bytes']} (truncated?)")
+            digest = _sha256(file)
+        except OSError:  # also a file that vanished while read
+            raise CheckpointError(f"{file} is missing") from None
+        if digest != want["sha256"]:
             raise CheckpointError(f"{file} does not match its SHA-256 in the manifest (corrupted)")
     if STATE not in files:
         raise CheckpointError(f"{mpath} lists no {STATE}")
@@ -172,24 +175,50 @@ def latest_checkpoint(run_dir: str) -> str | None:
 
 
 def _find(run_dir: str) -> tuple[str, dict] | None:
+    # A writer in another process may rename the folders while they are read (a run being
+    # watched): a scan during which any folder was replaced is done again, so that its faults
+    # are never reported for a checkpoint that was only moving.
+    for _ in range(_RESCANS):
+        before = _stamp(run_dir)
+        found, faults, error = _scan(run_dir)
+        if _stamp(run_dir) == before:
+            break
+    if error is not None:
+        raise error
+    if found is None:
+        if faults:
+            raise CheckpointError(f"no usable checkpoint in {run_dir}: {'; '.join(faults)}")
+        return None
+    if faults:
+        warnings.warn(f"checkpoint: {'; '.join(faults)}; resuming from {found[0]} instead", stacklevel=3)
+    return found
+
+
+def _scan(run_dir: str) -> tuple[tuple[str, dict] | None, list[str], CheckpointError | None]:
     faults = []
     for name in (LATEST, PREVIOUS, _OLD):
         path = os.path.join(run_dir, name)
         if not os.path.isdir(path):
             continue
         try:
-            manifest = verify(path)
+            return (path, verify(path)), faults, None
         except CheckpointError as e:
             if name == _OLD or "earlier hacx_torchrl" in str(e):
-                raise
+                return None, faults, e
             faults.append(str(e))
-            continue
-        if faults:
-            warnings.warn(f"checkpoint: {'; '.join(faults)}; resuming from {path} instead", stacklevel=3)
-        return path, manifest
-    if faults:
-        raise CheckpointError(f"no usable checkpoint in {run_dir}: {'; '.join(faults)}")
-    return None
+    return None, faults, None
+
+
+def _stamp(run_dir: str) -> tuple:
+    """Which folder each checkpoint name points to now (a rename changes it)."""
+    out = []
+    for name in (LATEST, PREVIOUS, _OLD):
+        try:
+            st = os.stat(os.path.join(run_dir, name))
+            out.append((st.st_dev, st.st_ino))
+        except OSError:
+            out.append(None)
+    return tuple(out)
 
 
 def load_checkpoint(trainer: Trainer) -> bool:

@@ -6,6 +6,7 @@ import hashlib
 import json
 import os
 import pickle
+import warnings
 
 import numpy as np
 import pytest
@@ -81,6 +82,45 @@ def test_corrupt_latest_falls_back_to_the_previous_with_a_warning(saved_run, tmp
     with pytest.raises(CheckpointError, match="no usable checkpoint") as err:
         make_trainer(run, "hacx").load_checkpoint()
     assert "\n" not in str(err.value)
+
+
+@pytest.mark.parametrize("window", ["moved", "replaced"])
+def test_a_reader_during_another_process_checkpoint_write_sees_a_complete_one(saved_run, tmp_path, monkeypatch,
+                                                                              window):
+    """A watcher's latest_checkpoint while the run renames its folders: no traceback, no false warning.
+
+    The writer's renames happen between the reader's first file checks: ``moved`` stops after
+    checkpoint -> checkpoint.prev (only .prev is complete), ``replaced`` after the new one is in place
+    (the reader holds the old manifest, the folder holds the new files).
+    """
+    from hacx_torchrl import checkpoint as ck
+
+    run = _copy(saved_run, tmp_path / "run")
+    latest, prev, trash = run / "checkpoint", run / "checkpoint.prev", run / "checkpoint.trash"
+    fresh = _copy(latest, run / "fresh")  # the writer's next checkpoint, one changed byte in the state file
+    manifest = json.loads((fresh / MANIFEST).read_text())
+    data = bytearray((fresh / "state.pt").read_bytes())
+    data[-1] ^= 0xFF
+    (fresh / "state.pt").write_bytes(bytes(data))
+    manifest["files"]["state.pt"]["sha256"] = hashlib.sha256(bytes(data)).hexdigest()
+    (fresh / MANIFEST).write_text(json.dumps(manifest))
+    real, calls = ck._sha256, []
+
+    def racing_sha256(path):
+        if not calls:  # the writer runs once, right after the reader's first size check
+            os.replace(prev, trash)
+            os.replace(latest, prev)
+            if window == "replaced":
+                os.replace(fresh, latest)
+        calls.append(path)
+        return real(path)
+
+    monkeypatch.setattr(ck, "_sha256", racing_sha256)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")  # a fallback warning here would be false
+        found = latest_checkpoint(str(run))
+    assert found == str(prev if window == "moved" else latest)
+    assert verify(found)["episode"] == 6
 
 
 def test_a_checkpoint_of_an_earlier_version_is_refused_in_one_line(tmp_path):
