@@ -10,6 +10,7 @@ bounds, and a bottom level that does not move towards its subgoals.
 
 from __future__ import annotations
 
+import heapq
 from typing import Callable, Sequence
 
 import numpy as np
@@ -30,7 +31,7 @@ __all__ = ["level_goal_space", "hindsight_goal_stats", "actor_saturation", "q_ac
            "walking_speed", "path_reach", "visited_frontier", "subgoal_distance",
            "subgoal_walls", "critic_saturation", "novelty_coverage", "heading_by_position", "direction_reach",
            "attempt_novelty", "corridor_subgoals", "waypoint_reach", "explore_rows",
-           "explore_subgoals", "bootstrap_rows", "candidate_search"]
+           "explore_subgoals", "bootstrap_rows", "candidate_search", "ExperienceGraph", "experience_reach"]
 
 
 def _check_index(agent: Hierarchy, index: int) -> None:
@@ -752,7 +753,8 @@ def waypoint_reach(collector, layout: layouts.Layout, spacings: Sequence[float],
     Returns per spacing ``S``: ``episodes``, ``success`` (share), ``furthest`` (median over the
     episodes of the farthest path distance from the start region's centre reached, m),
     ``attempts`` (mean attempts of ``level`` per episode), ``progress`` (median path distance
-    gained per attempt, m) and ``actions`` (median primitive actions per attempt).
+    gained per attempt, m), ``actions`` (median primitive actions per attempt) and ``closest``
+    (median test closest distance to the goal, m).
     """
     if episodes < 1 or any(not (0 <= s < float("inf")) for s in spacings):
         raise ValueError(f"waypoint_reach: need episodes >= 1 and finite spacings >= 0, got {episodes} and {list(spacings)}")
@@ -788,38 +790,158 @@ def waypoint_reach(collector, layout: layouts.Layout, spacings: Sequence[float],
     def at_rest(xy: np.ndarray) -> np.ndarray:
         return project_sub(_at_rest(xy[None], state_dim))[0]
 
-    out, hook = [], collector.on_step
+    def policy(spacing: float, own: Callable) -> Callable:
+        if spacing == 0:
+            return own
+        return lambda observation, goal: at_rest(waypoint(observation[:2], collector._end_goal[:2], spacing))
+
+    out = []
+    for spacing in spacings:
+        row = _replaced_level_episodes(collector, level, lambda own, s=spacing: policy(s, own), path, episodes)
+        out.append({"spacing": float(spacing), **row})
+    return out
+
+
+def _replaced_level_episodes(collector, level: int, make: Callable[[Callable], Callable],
+                             path: Callable[[np.ndarray], np.ndarray], episodes: int) -> dict[str, float]:
+    """Greedy test episodes with level ``level``'s actor replaced by ``make(own_actor)``; the collector is
+    restored after. ``path`` maps positions ``[n, 2]`` to path distances. See :func:`waypoint_reach` for the keys."""
+    agent, hook = collector.agent, collector.on_step
+    calls, positions, summary = [], [], []
+    actors, explorer = agent.numpy_actors()
+    policy = make(actors[level])
+
+    def replaced(observation, goal):
+        calls.append((collector._steps, float(path(observation[None, :2])[0])))
+        return policy(observation, goal)
+
     try:
-        for spacing in spacings:
-            calls, positions, summary = [], [], []
-            actors, explorer = agent.numpy_actors()
-            own = actors[level]
-
-            def oracle(observation, goal, own=own, spacing=spacing):
-                calls.append((collector._steps, float(path(observation[None, :2])[0])))
-                if spacing == 0:
-                    return own(observation, goal)
-                return at_rest(waypoint(observation[:2], collector._end_goal[:2], spacing))  # the episode's goal
-
-            collector.set_actors((actors[:level] + [oracle] + actors[level + 1:], explorer))
-            collector.on_step = lambda c: positions.append(c._trace[c._steps, :2].copy())
-            for _ in range(episodes):
-                calls.clear()
-                positions.clear()
-                ep = collector.evaluate(1)
-                steps = int(ep["steps"][0])
-                reached = path(np.asarray(positions)) if positions else np.zeros(1)
-                marks = calls + [(steps, float(reached[-1]))]
-                per = [(b[1] - a[1], b[0] - a[0]) for a, b in zip(marks[:-1], marks[1:])]
-                summary.append((float(ep["success"][0]), float(reached.max()), len(calls), per))
-            per = [p for s in summary for p in s[3]]
-            out.append({"spacing": float(spacing), "episodes": episodes,
-                        "success": float(np.mean([s[0] for s in summary])),
-                        "furthest": float(np.median([s[1] for s in summary])),
-                        "attempts": float(np.mean([s[2] for s in summary])),
-                        "progress": float(np.median([p[0] for p in per])) if per else float("nan"),
-                        "actions": float(np.median([p[1] for p in per])) if per else float("nan")})
+        collector.set_actors((actors[:level] + [replaced] + actors[level + 1:], explorer))
+        collector.on_step = lambda c: positions.append(c._trace[c._steps, :2].copy())
+        for _ in range(episodes):
+            calls.clear()
+            positions.clear()
+            ep = collector.evaluate(1)
+            steps = int(ep["steps"][0])
+            reached = path(np.asarray(positions)) if positions else np.zeros(1)
+            marks = calls + [(steps, float(reached[-1]))]
+            per = [(b[1] - a[1], b[0] - a[0]) for a, b in zip(marks[:-1], marks[1:])]
+            summary.append((float(ep["success"][0]), float(reached.max()), len(calls), per,
+                            float(ep["closest_distance"][0])))
     finally:
         collector.set_actors(None)
         collector.on_step = hook
-    return out
+    per = [p for s in summary for p in s[3]]
+    return {"episodes": episodes, "success": float(np.mean([s[0] for s in summary])),
+            "furthest": float(np.median([s[1] for s in summary])),
+            "closest": float(np.median([s[4] for s in summary])),
+            "attempts": float(np.mean([s[2] for s in summary])),
+            "progress": float(np.median([p[0] for p in per])) if per else float("nan"),
+            "actions": float(np.median([p[1] for p in per])) if per else float("nan")}
+
+
+class ExperienceGraph:
+    """Shortest paths to a goal over the transitions a replay buffer holds: no critic, no maze map.
+
+    Nodes are the ``cell`` m cells that the transitions ``start_xy -> end_xy`` (``[n, 2]`` each)
+    start or end in; an edge ``c -> c'`` is a stored transition between them, as long as the shortest
+    such transition in straight line. The target is the goal's cell if a transition ended there
+    (``goal_visited``), else the visited cell nearest the goal in straight line (a guess, which in a
+    maze may lie behind a wall). ``distance[c]`` (m) and ``attempts_to_target[c]`` (stored
+    transitions) measure the shortest path from cell ``c`` to the target (inf: none).
+
+    >>> g = ExperienceGraph(np.array([[0.5, 0.5], [1.5, 0.5]]), np.array([[1.5, 0.5], [1.5, 1.5]]),
+    ...                     goal_xy=np.array([1.5, 1.5]))
+    >>> g.goal_visited, g.subgoal(np.array([0.4, 0.6]), lookahead=0.5).tolist()
+    (True, [1.5, 0.5])
+    """
+
+    def __init__(self, start_xy: np.ndarray, end_xy: np.ndarray, goal_xy: np.ndarray, *, cell: float = 1.0):
+        start_xy, end_xy = np.asarray(start_xy, np.float64), np.asarray(end_xy, np.float64)
+        if start_xy.ndim != 2 or start_xy.shape != end_xy.shape or start_xy.shape[1] != 2 or not len(start_xy):
+            raise ValueError(f"ExperienceGraph: need start_xy and end_xy of one shape [n >= 1, 2], got "
+                             f"{start_xy.shape} and {end_xy.shape}")
+        if not cell > 0:
+            raise ValueError(f"ExperienceGraph: cell must be > 0, got {cell}")
+        self.cell, self.goal_xy = float(cell), np.asarray(goal_xy, np.float64)[:2]
+        keys = np.floor(np.vstack([start_xy, end_xy]) / cell).astype(np.int64)
+        self.cells, inverse = np.unique(keys, axis=0, return_inverse=True)
+        inverse = inverse.reshape(-1)
+        n = len(start_xy)
+        src, dst = inverse[:n], inverse[n:]
+        length = np.linalg.norm(end_xy - start_xy, axis=1)
+        self.reached = {int(c): end_xy[i] for i, c in reversed(list(enumerate(dst)))}  # the first stored state per cell
+        into: dict[int, dict[int, float]] = {}  # reversed edges: into[c'][c] = length of c -> c'
+        for a, b, d in zip(src.tolist(), dst.tolist(), length.tolist()):
+            if a != b and d < into.setdefault(b, {}).get(a, np.inf):
+                into[b][a] = d
+        centres = (self.cells + 0.5) * cell
+        hit = np.flatnonzero((self.cells == np.floor(self.goal_xy / cell)).all(axis=1))
+        self.goal_visited = bool(len(hit)) and int(hit[0]) in self.reached
+        self.target = int(hit[0]) if self.goal_visited else int(np.linalg.norm(centres - self.goal_xy, axis=1).argmin())
+        # Dijkstra from the target over the reversed edges: the distance and next hop of every cell
+        k = len(self.cells)
+        self.distance, self.next_hop = np.full(k, np.inf), np.full(k, -1)
+        self.attempts_to_target = np.full(k, np.inf)
+        self.distance[self.target] = self.attempts_to_target[self.target] = 0.0
+        heap = [(0.0, self.target)]
+        while heap:
+            d, b = heapq.heappop(heap)
+            if d > self.distance[b]:
+                continue
+            for a, w in into.get(b, {}).items():
+                if d + w < self.distance[a]:
+                    self.distance[a], self.next_hop[a] = d + w, b
+                    self.attempts_to_target[a] = self.attempts_to_target[b] + 1
+                    heapq.heappush(heap, (d + w, a))
+        self._centres, self._index = centres, {tuple(c): i for i, c in enumerate(self.cells.tolist())}
+
+    def cell_of(self, xy: np.ndarray) -> int:
+        """The cell of ``xy`` if it leads to the target, else the nearest cell that does."""
+        c = self._index.get(tuple(np.floor(np.asarray(xy[:2]) / self.cell).astype(np.int64).tolist()))
+        if c is not None and np.isfinite(self.distance[c]):
+            return c
+        ok = np.flatnonzero(np.isfinite(self.distance))
+        return int(ok[np.linalg.norm(self._centres[ok] - np.asarray(xy[:2]), axis=1).argmin()])
+
+    def subgoal(self, xy: np.ndarray, lookahead: float) -> np.ndarray:
+        """A state the replay reached about ``lookahead`` m of planned path ahead of ``xy`` (the goal
+        itself once the path's next stop is the goal's visited cell)."""
+        c = self.cell_of(xy)
+        start = self.distance[c]
+        while c != self.target and start - self.distance[c] < lookahead:
+            c = int(self.next_hop[c])
+        if c == self.target and self.goal_visited:
+            return self.goal_xy.copy()
+        return self.reached.get(c, self._centres[c]).copy()
+
+
+def experience_reach(collector, layout: layouts.Layout, graph: ExperienceGraph, lookaheads: Sequence[float], *,
+                     episodes: int = 2, level: int | None = None) -> list[dict[str, float]]:
+    """Greedy test episodes on the task's goal with level ``level``'s actor (default: the top)
+    replaced by :class:`ExperienceGraph` planning: at each attempt it proposes, at rest, the state the
+    replay reached ``lookahead`` m of planned path ahead (``0``: the level's own actor). The
+    waypoint oracle of :func:`waypoint_reach` with the run's own experience in place of the maze's
+    map: what a top level that routes over what was visited would reach. Same keys as
+    :func:`waypoint_reach`, ``lookahead`` in place of ``spacing``, and ``closest`` (median test
+    closest distance, m)."""
+    if episodes < 1 or any(not (0 <= s < float("inf")) for s in lookaheads):
+        raise ValueError(f"experience_reach: need episodes >= 1 and finite lookaheads >= 0, got {episodes} and "
+                         f"{list(lookaheads)}")
+    agent = collector.agent
+    level = agent.num_levels - 1 if level is None else level
+    if not 1 <= level < agent.num_levels:
+        raise ValueError(f"experience_reach: level must be in [1, {agent.num_levels - 1}] (a subgoal level), got {level}")
+    centres, along = layouts.corridor_cells(layout, cell=0.5)
+    project_sub, state_dim = agent.task_spec.project_subgoal, agent.task_spec.state_dim
+
+    def path(xy: np.ndarray) -> np.ndarray:
+        return _path_along(centres, along, xy)
+
+    def policy(lookahead: float, own: Callable) -> Callable:
+        if lookahead == 0:
+            return own
+        return lambda observation, goal: project_sub(_at_rest(graph.subgoal(observation, lookahead)[None], state_dim))[0]
+
+    return [{"lookahead": float(s), **_replaced_level_episodes(collector, level, lambda own, s=s: policy(s, own),
+                                                               path, episodes)} for s in lookaheads]

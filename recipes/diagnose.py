@@ -13,7 +13,9 @@ best ones follow a maze's corridor towards goals D m further along it (``diagnos
 and stops. ``--waypoints S...`` runs greedy episodes on the task's goal with the top level's (or
 ``--waypoint-level``'s) subgoals replaced by waypoints S m apart along the shortest path (S = 0: its
 own): can the levels below cross the maze when their goals are reachable?
-(``diagnostics.waypoint_reach``), and stops. ``--explore`` (HACx in a maze) prints where pi_e's replay rows end
+(``diagnostics.waypoint_reach``), and stops. ``--experience L...`` does the same with the waypoints
+planned over the transitions the run's replay holds (``diagnostics.ExperienceGraph``: no maze map) L m
+ahead, and stops. ``--explore`` (HACx in a maze) prints where pi_e's replay rows end
 along the corridor and what share counts as new now and counted when stored (``diagnostics.explore_rows``), then
 pi_e's subgoals and critic along the corridor (``diagnostics.explore_subgoals``), and stops. ``--rnd-maps`` prints, per RND phase, how the "new"
 region sits against the states visited before the phase (``diagnostics.novelty_coverage``) and stops.
@@ -24,6 +26,7 @@ Example:
     python recipes/diagnose.py runs/results/slow_point_open_field/hacx/seed_0 --rnd-maps
     python recipes/diagnose.py runs/results/slow_point_spiral_maze/hacx/seed_0 --corridor-distances 20 80 250
     python recipes/diagnose.py runs/results/slow_point_spiral_maze/hacx/seed_0 --waypoints 0 5 10 20 --trials 2
+    python recipes/diagnose.py runs/results/slow_point_spiral_maze/hacx/seed_0 --experience 0 10 20 --trials 2
     python recipes/diagnose.py runs/results/slow_point_spiral_maze/hacx/seed_0 --explore
 """
 
@@ -41,7 +44,7 @@ from hacx_torchrl.diagnostics import (actor_saturation, attempt_novelty, bootstr
                                       heading_by_position,
                                       hindsight_goal_stats, path_reach,
                                       novelty_coverage, q_action_spread, subgoal_distance,
-                                      subgoal_walls, visited_frontier, waypoint_reach)
+                                      subgoal_walls, visited_frontier, waypoint_reach, ExperienceGraph, experience_reach)
 from hacx_torchrl.experiment import open_run
 
 if __name__ == "__main__":
@@ -67,6 +70,13 @@ if __name__ == "__main__":
                         "S m apart along the shortest path to the goal (0: its own); then stop")
     p.add_argument("--waypoint-level", type=int, default=None, metavar="L",
                    help="--waypoints: the level (>= 1) whose subgoals the waypoints replace (default: the top)")
+    p.add_argument("--experience", type=float, nargs="+", default=[], metavar="L",
+                   help="point walker in a maze: as --waypoints, the waypoints L m ahead on the shortest path over "
+                        "the transitions of the --graph-buffer level's replay (0: the level's own); then stop")
+    p.add_argument("--graph-buffer", type=int, default=None, metavar="B",
+                   help="--experience: the level whose replay transitions make the graph (default: the replaced level)")
+    p.add_argument("--graph-cell", type=float, default=1.0, metavar="M",
+                   help="--experience: the graph's cell size in m (default: 1; keep it below the walls' thickness)")
     p.add_argument("--rnd-maps", action="store_true",
                    help="per RND phase: the new region against the states visited before it (from maps/), then stop")
     p.add_argument("--attempts", type=int, default=0, metavar="N",
@@ -91,6 +101,10 @@ if __name__ == "__main__":
         p.error(f"--corridor-distances must be finite numbers > 0, got {args.corridor_distances}")
     if not all(0 <= d < float("inf") for d in args.waypoints):
         p.error(f"--waypoints must be finite numbers >= 0, got {args.waypoints}")
+    if not all(0 <= d < float("inf") for d in args.experience):
+        p.error(f"--experience must be finite numbers >= 0, got {args.experience}")
+    if not 0 < args.graph_cell < float("inf"):
+        p.error(f"--graph-cell must be a finite number > 0, got {args.graph_cell}")
     if not all(0 < d < float("inf") for d in args.distances):
         p.error(f"--distances must be finite numbers > 0, got {args.distances}")
     if not all(0 < r < float("inf") for r in args.direction_radii):
@@ -170,6 +184,32 @@ if __name__ == "__main__":
         for r in waypoint_reach(trainer.collector, layout, args.waypoints, episodes=args.trials, level=level):
             print(f"  {r['spacing']:7g}  {r['success']:7.2f}  {r['furthest']:18.1f}  {r['attempts']:12.1f}  "
                   f"{r['progress']:24.1f}  {r['actions']:19.0f}")
+        raise SystemExit(0)
+    if args.experience:
+        if agent.levels[0].action_dim != 2 or agent.num_levels < 2:
+            p.error("--experience: needs a point-walker hierarchy (states (x, y, vx, vy), 2 or more levels)")
+        level = agent.num_levels - 1 if args.waypoint_level is None else args.waypoint_level
+        source = level if args.graph_buffer is None else args.graph_buffer
+        if not 1 <= level < agent.num_levels or not 0 <= source < agent.num_levels:
+            p.error(f"--waypoint-level must be in [1, {agent.num_levels - 1}] and --graph-buffer in "
+                    f"[0, {agent.num_levels - 1}], got {level} and {source}")
+        rows = trainer.buffers[source].storage[: len(trainer.buffers[source])]
+        graph = ExperienceGraph(rows["observation"][:, :2].numpy(), rows["next", "observation"][:, :2].numpy(),
+                                (layout.goal.low + layout.goal.high) / 2, cell=args.graph_cell)
+        start = graph.cell_of((layout.start.low + layout.start.high) / 2)
+        print(f"graph over level {source}'s {len(rows)} replay transitions: {len(graph.cells)} cells of "
+              f"{args.graph_cell:g} m; the goal's cell {'was' if graph.goal_visited else 'was never'} reached "
+              f"(target {np.linalg.norm((graph.cells[graph.target] + 0.5) * args.graph_cell - graph.goal_xy):.1f} m "
+              f"from the goal); from the start {graph.distance[start]:.0f} m in {graph.attempts_to_target[start]:.0f} "
+              f"stored transitions")
+        print(f"greedy episodes on the task's goal, level {level}'s subgoals planned L m ahead (L = 0: its own), "
+              f"{args.trials} per L:")
+        print("    L (m)  success  closest (m)  furthest along (m)  attempts  progress per attempt (m)  "
+              "actions per attempt")
+        for r in experience_reach(trainer.collector, layout, graph, args.experience, episodes=args.trials,
+                                  level=level):
+            print(f"  {r['lookahead']:7g}  {r['success']:7.2f}  {r['closest']:11.1f}  {r['furthest']:18.1f}  "
+                  f"{r['attempts']:8.1f}  {r['progress']:24.1f}  {r['actions']:19.0f}")
         raise SystemExit(0)
     if args.explore:
         if trainer.rnd is None or agent.levels[0].action_dim != 2 or agent.num_levels < 2:

@@ -18,7 +18,7 @@ from hacx_torchrl.diagnostics import (actor_saturation, bootstrap_rows, candidat
                                       hindsight_goal_stats, novelty_coverage,
                                       path_reach,
                                       q_action_spread, subgoal_distance, subgoal_walls, visited_frontier,
-                                      walking_speed, waypoint_reach)
+                                      walking_speed, waypoint_reach, ExperienceGraph, experience_reach)
 from test_collector import make
 from toy import line_spec
 
@@ -390,6 +390,65 @@ def test_waypoint_reach_separates_the_top_levels_subgoals_from_the_levels_below(
     col3 = HierarchicalCollector(env, three, frames_per_batch=1, max_frames_per_traj=1500)
     [row] = waypoint_reach(col3, layout, [6.0], episodes=1, level=1)
     assert row["success"] == 1.0 and row["furthest"] >= goal_along - 1.0
+
+
+def test_experience_graph_routes_over_stored_transitions_not_the_straight_line():
+    # a U of 1 m cells, (0,0) -> (1,0) -> (2,0) -> (2,1) -> (2,2) -> (1,2) -> (0,2): the goal's cell (0,2) is
+    # 2 m from the start in straight line (no transition there: a wall), 6 stored attempts along the U
+    route = np.array([[0, 0], [1, 0], [2, 0], [2, 1], [2, 2], [1, 2], [0, 2]]) + 0.5
+    start, end = route[:-1], route[1:]
+    longer = (np.array([[0.1, 0.5]]), np.array([[1.9, 0.5]]))  # the same edge (0,0) -> (1,0) again, 1.8 m
+    g = ExperienceGraph(np.vstack([start, longer[0]]), np.vstack([end, longer[1]]), goal_xy=np.array([0.5, 2.5]))
+    at = lambda xy: g.cell_of(np.array(xy))  # noqa: E731
+    assert g.goal_visited and g.distance[at([0.5, 0.5])] == 6.0  # the shortest of the duplicate edges
+    assert g.attempts_to_target[at([0.5, 0.5])] == 6 and g.attempts_to_target[at([2.5, 1.5])] == 3
+    # 2.5 m ahead of the start: the first cell >= 2.5 m along the U, (2,1) after 3 m; its stored state
+    assert g.subgoal(np.array([0.4, 0.6]), lookahead=2.5).tolist() == [2.5, 1.5]
+    assert g.subgoal(np.array([0.4, 0.6]), lookahead=100.0).tolist() == [0.5, 2.5]  # the goal itself
+    assert at([9.0, 9.0]) == at([2.5, 2.5])  # off the graph: the nearest cell with a path
+    # a goal no transition reached: the target is the visited cell nearest to it, and it is not proposed as the goal
+    far = ExperienceGraph(start, end, goal_xy=np.array([0.5, 3.7]))
+    assert not far.goal_visited and far.cells[far.target].tolist() == [0, 2]
+    assert far.subgoal(np.array([0.5, 0.5]), lookahead=100.0).tolist() == [0.5, 2.5]
+    with pytest.raises(ValueError, match="one shape"):
+        ExperienceGraph(start, end[:-1], goal_xy=np.zeros(2))
+    with pytest.raises(ValueError, match="cell must be > 0"):
+        ExperienceGraph(start, end, goal_xy=np.zeros(2), cell=0.0)
+
+
+def test_experience_reach_follows_the_replay_through_the_spiral(monkeypatch):
+    env = GoalEnv(hacx_envs.load("point", "spiral_maze", task_kwargs={"random": 0}))
+    layout = env.base_env.task.layout
+    agent = Hierarchy(preset("hac", levels=2, horizon=5), env.hierarchy_spec)
+    own = lambda obs, goal: obs[:2].copy()  # noqa: E731  met at once, as in the waypoint test
+    seek = lambda obs, goal: np.clip(goal[:2] - obs[:2] - 0.5 * obs[2:4], -1.0, 1.0)  # noqa: E731
+    monkeypatch.setattr(agent, "numpy_actors", lambda: ([seek, own], None))
+    # "experience": a transition between every two 4-adjacent 0.5 m cells of the corridor's middle (>= 1 m
+    # from the walls, as the waypoint oracle's: a straight push to a subgoal around a corner then misses the wall)
+    cells, along = layouts.corridor_cells(layout, cell=0.5)
+    grid = layouts.occupancy_grid(layout, cell=0.5, margin=1.0)
+    centres = np.array([grid.center(iy, ix) for iy, ix in zip(*np.nonzero(grid.free))])
+    index = {tuple(np.floor(c * 2).astype(int)): i for i, c in enumerate(centres)}
+    path_of = dict(zip(map(tuple, np.floor(cells * 2).astype(int).tolist()), along))
+    pairs = [(i, index[(k[0] + dx, k[1] + dy)]) for k, i in index.items()
+             for dx, dy in ((1, 0), (-1, 0), (0, 1), (0, -1)) if (k[0] + dx, k[1] + dy) in index]
+    a, b = (centres[[p[j] for p in pairs]] for j in (0, 1))
+    goal = (layout.goal.low + layout.goal.high) / 2
+    col = HierarchicalCollector(env, agent, frames_per_batch=1, max_frames_per_traj=1500)
+    own_row, plan_row = experience_reach(col, layout, ExperienceGraph(a, b, goal, cell=0.5), [0.0, 4.0],
+                                          episodes=1)
+    assert own_row["success"] == 0.0 and own_row["furthest"] <= 0.5 and own_row["actions"] == 1.0
+    assert plan_row["success"] == 1.0 and plan_row["closest"] <= 1.0 and plan_row["furthest"] >= along.max() - 10
+    assert 2.0 <= plan_row["progress"] <= 5.5  # about the lookahead per attempt
+    # the first half of the corridor only: the point goes to where the replay ends nearest the goal, no further
+    half = np.array([path_of[tuple(np.floor(c * 2).astype(int).tolist())] for c in a]) < along.max() / 2
+    partial = ExperienceGraph(a[half], b[half], goal, cell=0.5)
+    [row] = experience_reach(col, layout, partial, [4.0], episodes=1)
+    assert not partial.goal_visited and row["success"] == 0.0 and row["furthest"] <= along.max() / 2 + 2
+    with pytest.raises(ValueError, match="lookaheads >= 0"):
+        experience_reach(col, layout, partial, [-1.0])
+    with pytest.raises(ValueError, match="level must be in"):
+        experience_reach(col, layout, partial, [1.0], level=0)
 
 
 def test_explore_rows_bins_pi_es_rows_by_corridor_distance_and_both_reward_rules():
