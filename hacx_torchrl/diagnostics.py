@@ -905,13 +905,13 @@ class ExperienceGraph:
         return int(ok[np.linalg.norm(self._centres[ok] - np.asarray(xy[:2]), axis=1).argmin()])
 
     def subgoal(self, xy: np.ndarray, lookahead: float) -> np.ndarray:
-        """A state the replay reached about ``lookahead`` m of planned path ahead of ``xy`` (the goal
-        itself once the path's next stop is the goal's visited cell)."""
+        """A state the replay reached about ``lookahead`` m of planned path ahead of ``xy``; the goal
+        itself once that is the target (reached or not: the level below then tries the last stretch)."""
         c = self.cell_of(xy)
         start = self.distance[c]
         while c != self.target and start - self.distance[c] < lookahead:
             c = int(self.next_hop[c])
-        if c == self.target and self.goal_visited:
+        if c == self.target:  # the last stop: the goal itself, from where the replay came closest to it
             return self.goal_xy.copy()
         return self.reached.get(c, self._centres[c]).copy()
 

@@ -406,10 +406,11 @@ def test_experience_graph_routes_over_stored_transitions_not_the_straight_line()
     assert g.subgoal(np.array([0.4, 0.6]), lookahead=2.5).tolist() == [2.5, 1.5]
     assert g.subgoal(np.array([0.4, 0.6]), lookahead=100.0).tolist() == [0.5, 2.5]  # the goal itself
     assert at([9.0, 9.0]) == at([2.5, 2.5])  # off the graph: the nearest cell with a path
-    # a goal no transition reached: the target is the visited cell nearest to it, and it is not proposed as the goal
+    # a goal no transition reached: the target is the visited cell nearest to it; from there, the goal itself
     far = ExperienceGraph(start, end, goal_xy=np.array([0.5, 3.7]))
     assert not far.goal_visited and far.cells[far.target].tolist() == [0, 2]
-    assert far.subgoal(np.array([0.5, 0.5]), lookahead=100.0).tolist() == [0.5, 2.5]
+    assert far.subgoal(np.array([0.5, 0.5]), lookahead=4.5).tolist() == [1.5, 2.5]  # 5 m along, short of the target
+    assert far.subgoal(np.array([0.5, 0.5]), lookahead=100.0).tolist() == [0.5, 3.7]
     with pytest.raises(ValueError, match="one shape"):
         ExperienceGraph(start, end[:-1], goal_xy=np.zeros(2))
     with pytest.raises(ValueError, match="cell must be > 0"):
