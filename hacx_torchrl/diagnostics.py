@@ -878,7 +878,9 @@ class ExperienceGraph:
         centres = (self.cells + 0.5) * cell
         hit = np.flatnonzero((self.cells == np.floor(self.goal_xy / cell)).all(axis=1))
         self.goal_visited = bool(len(hit)) and int(hit[0]) in self.reached
-        self.target = int(hit[0]) if self.goal_visited else int(np.linalg.norm(centres - self.goal_xy, axis=1).argmin())
+        ends = np.array(sorted(self.reached))  # the cells a transition ended in
+        self.target = int(hit[0]) if self.goal_visited else int(ends[np.linalg.norm(centres[ends] - self.goal_xy,
+                                                                                   axis=1).argmin()])
         # Dijkstra from the target over the reversed edges: the distance and next hop of every cell
         k = len(self.cells)
         self.distance, self.next_hop = np.full(k, np.inf), np.full(k, -1)
