@@ -756,12 +756,8 @@ def waypoint_reach(collector, layout: layouts.Layout, spacings: Sequence[float],
     gained per attempt, m), ``actions`` (median primitive actions per attempt) and ``closest``
     (median test closest distance to the goal, m).
     """
-    if episodes < 1 or any(not (0 <= s < float("inf")) for s in spacings):
-        raise ValueError(f"waypoint_reach: need episodes >= 1 and finite spacings >= 0, got {episodes} and {list(spacings)}")
     agent = collector.agent
-    level = agent.num_levels - 1 if level is None else level
-    if not 1 <= level < agent.num_levels:
-        raise ValueError(f"waypoint_reach: level must be in [1, {agent.num_levels - 1}] (a subgoal level), got {level}")
+    level = _replaced_level(agent, level, episodes, spacings, "waypoint_reach", "spacings")
     centres, along = layouts.corridor_cells(layout, cell=cell)
     grid = layouts.occupancy_grid(layout, cell=cell, margin=margin)
     inner = np.array([grid.center(iy, ix) for iy, ix in zip(*np.nonzero(grid.free))]).reshape(-1, 2)
@@ -800,6 +796,17 @@ def waypoint_reach(collector, layout: layouts.Layout, spacings: Sequence[float],
         row = _replaced_level_episodes(collector, level, lambda own, s=spacing: policy(s, own), path, episodes)
         out.append({"spacing": float(spacing), **row})
     return out
+
+
+def _replaced_level(agent: Hierarchy, level: int | None, episodes: int, values: Sequence[float], caller: str,
+                    what: str) -> int:
+    """The checked level (default: the top) whose actor a probe replaces, after checking its episodes and values."""
+    if episodes < 1 or any(not (0 <= s < float("inf")) for s in values):
+        raise ValueError(f"{caller}: need episodes >= 1 and finite {what} >= 0, got {episodes} and {list(values)}")
+    level = agent.num_levels - 1 if level is None else level
+    if not 1 <= level < agent.num_levels:
+        raise ValueError(f"{caller}: level must be in [1, {agent.num_levels - 1}] (a subgoal level), got {level}")
+    return level
 
 
 def _replaced_level_episodes(collector, level: int, make: Callable[[Callable], Callable],
@@ -927,13 +934,8 @@ def experience_reach(collector, layout: layouts.Layout, graph: ExperienceGraph, 
     map: what a top level that routes over what was visited would reach. Same keys as
     :func:`waypoint_reach`, ``lookahead`` in place of ``spacing``, and ``closest`` (median test
     closest distance, m)."""
-    if episodes < 1 or any(not (0 <= s < float("inf")) for s in lookaheads):
-        raise ValueError(f"experience_reach: need episodes >= 1 and finite lookaheads >= 0, got {episodes} and "
-                         f"{list(lookaheads)}")
     agent = collector.agent
-    level = agent.num_levels - 1 if level is None else level
-    if not 1 <= level < agent.num_levels:
-        raise ValueError(f"experience_reach: level must be in [1, {agent.num_levels - 1}] (a subgoal level), got {level}")
+    level = _replaced_level(agent, level, episodes, lookaheads, "experience_reach", "lookaheads")
     centres, along = layouts.corridor_cells(layout, cell=0.5)
     project_sub, state_dim = agent.task_spec.project_subgoal, agent.task_spec.state_dim
 
