@@ -16,6 +16,7 @@ from tensordict import TensorDict, TensorDictBase
 from torchrl.collectors import Collector
 from torchrl.envs.utils import ExplorationType
 
+from hacx_torchrl.frontier import FrontierReturn
 from hacx_torchrl.goal_env import GoalEnv
 from hacx_torchrl.hierarchy import Hierarchy
 from hacx_torchrl.level import action_box
@@ -145,7 +146,10 @@ class HierarchicalCollector(Collector):
     testing all the way down, and the penalty ``-H`` (no bootstrap) only when the
     level below used all H attempts without reaching the subgoal; uniform random
     actions with probability ``random_action_prob``, otherwise Gaussian noise.
-    HACx: with probability ``tau`` an episode's top level acts with pi_e.
+    HACx: with probability ``tau`` an episode's top level acts with pi_e; with
+    ``explore_return`` its subgoals first route back to a rarely visited cell
+    (:class:`~hacx_torchrl.frontier.FrontierReturn`, this project's option), pi_e acting from
+    where that return ends.
 
     Test mode (``exploration_type=ExplorationType.DETERMINISTIC``, or
     :meth:`evaluate`): greedy everywhere, no transitions, the top level unlimited in
@@ -160,7 +164,10 @@ class HierarchicalCollector(Collector):
       ``"observation"``, ``"goal"``, ``"achieved_goal"`` (the next state projected
       to level i's goal space), ``"reward"``, ``"no_bootstrap"``;
     - ``"episodes"``: one row per episode: ``"success"``, ``"closest_distance"``,
-      ``"steps"``, ``"flips"``, ``"explore"`` (pi_e drove the top level), ``"episode"``;
+      ``"steps"``, ``"flips"``, ``"explore"`` (pi_e drove the top level), ``"episode"``; with
+      ``explore_return`` also ``"return_distance"`` (m of planned path to the drawn cell),
+      ``"return_gap"`` (m of it left when pi_e took over: 0 arrived) and ``"return_steps"``
+      (actions it took), NaN / 0 in episodes without a return;
     - ``"visited"``: one row per state of each episode, the initial one included:
       ``"achieved_goal"`` (end-goal projection) and ``"episode"``;
     - ``("collector", "traj_ids")``: the episode id of every primitive action, so
@@ -238,6 +245,13 @@ class HierarchicalCollector(Collector):
         obs_dim = spec.state_dim
         self._stores = [_TransitionStore(obs_dim, lvl.goal_dim, lvl.action_dim) for lvl in levels]
         self._seqs = [_Sequence(obs_dim, lvl.goal_dim, lvl.action_dim, lvl.horizon) for lvl in levels]
+        # explore_return: pi_e's episodes first return over the visited cells (HACx, k > 1)
+        self.frontier = None
+        if cfg.explore_return:
+            names = spec.subgoal.names or ()
+            self.frontier = FrontierReturn(cell=cfg.return_cell, lookahead=cfg.explore_return,
+                                           rest_dims=[j for j, n in enumerate(names) if n.startswith("v")])
+            self._sub_trace = np.empty((self.max_actions + 1, spec.subgoal.dim))
 
     @property
     def test_mode(self) -> bool:
@@ -302,12 +316,21 @@ class HierarchicalCollector(Collector):
         sd["rng_state"] = self._rng.bit_generator.state
         sd["episode"] = self._episode
         sd["goal_env"] = self.goal_env.state_dict()
+        if self.frontier is not None:
+            sd["frontier"] = self.frontier.state_dict()
         return sd
 
     def load_state_dict(self, state_dict: dict, **kwargs) -> None:
         state_dict = dict(state_dict)
         rng_state = state_dict.pop("rng_state", None)
         goal_env = state_dict.pop("goal_env", None)
+        frontier = state_dict.pop("frontier", None)
+        if (frontier is None) != (self.frontier is None):
+            raise ValueError(f"HierarchicalCollector.load_state_dict: explore_return's graph is "
+                             f"{'missing' if frontier is None else 'there'}, and this collector "
+                             f"{'has' if self.frontier is not None else 'has no'} explore_return")
+        if frontier is not None:
+            self.frontier.load_state_dict(frontier)
         self._episode = int(state_dict.pop("episode", self._episode))
         if "policy_state_dict" not in state_dict:
             kwargs["strict"] = False  # our own state_dict leaves the policy to its owner
@@ -341,6 +364,9 @@ class HierarchicalCollector(Collector):
                     "flips": torch.tensor([e["flips"] for e in episodes]),
                     "explore": torch.tensor([e["explore"] for e in episodes]),
                     "episode": torch.tensor([e["episode"] for e in episodes]),
+                    **({} if self.frontier is None else {
+                        k: torch.tensor([e[k] for e in episodes], dtype=torch.float32 if k != "return_steps" else None)
+                        for k in ("return_distance", "return_gap", "return_steps")}),
                 },
                 batch_size=[len(episodes)],
             ),
@@ -377,6 +403,14 @@ class HierarchicalCollector(Collector):
         self._trace = np.empty((self.max_actions + 1, self._end_goal.shape[0]))
         self._trace[0] = self.proj_end(state)
         self._closest = float(np.linalg.norm(self._trace[0] - self._end_goal))
+        frontier = self.frontier
+        self._returning = False
+        if frontier is not None:
+            self._sub_trace[0] = self.proj_sub(state)
+            self._return = [np.nan, np.nan, 0]  # return_distance, return_gap, return_steps
+            if self._explore and len(frontier):  # (never in test episodes)
+                self._return[0] = frontier.plan(self._trace[0], self._rng)
+                self._returning = self._return[0] > 0
         self._run_level(k - 1, state, subgoal_test=False)
         n = self._steps + 1
         stats = dict(
@@ -387,11 +421,26 @@ class HierarchicalCollector(Collector):
             explore=self._explore,
             episode=self._episode,
         )
+        if frontier is not None:
+            if self._returning:  # the episode ended on the way
+                self._end_return()
+            stats.update(zip(("return_distance", "return_gap", "return_steps"), self._return))
+            if not test:
+                frontier.record(self._trace[:n], self._sub_trace[:n])
         trace = (self._trace[:n].copy(), np.full(n, self._episode, dtype=np.int64))
         self._episode += 1
         return stats, trace
 
+    def _end_return(self) -> None:
+        self._returning = False
+        self._return[1:] = [self.frontier.remaining, self._steps]
+
     def _act(self, i: int, state: np.ndarray, goal: np.ndarray, subgoal_test: bool) -> tuple[np.ndarray, bool]:
+        if self._returning and i == self.k - 1:
+            subgoal = self.frontier.subgoal(self._trace[self._steps])
+            if subgoal is not None:  # on the way back: the route's subgoal, untested, no noise
+                return np.clip(subgoal, *action_box(state, self.low[i], self.high[i], self.box[i])), False
+            self._end_return()
         if self._explore and i == self.k - 1:
             actor, goal = self._explorer, None  # pi_e(s): no goal input
         else:
@@ -423,6 +472,8 @@ class HierarchicalCollector(Collector):
         if k > 1:
             # all lower levels' goals live in the subgoal space: one vectorised test
             ps = self.proj_sub(state)
+            if self.frontier is not None and not self._test:
+                self._sub_trace[self._steps] = ps
             ok = (np.abs(self._subgoals - ps) <= self.threshold[0]).all(axis=1).tolist()
             status[: k - 1] = ok
             if not top_ok and True in ok:

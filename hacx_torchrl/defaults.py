@@ -19,6 +19,14 @@ RANDOM_ACTION_PROB = 0.3  # HAC (final code)
 SUBGOAL_TEST_PROB = 0.3  # HAC
 NUM_REPLAY_GOALS = 2  # HAC's ant code
 TAU = 0.6  # the paper: probability that pi_e drives an episode's top level
+# pi_e's return step (HierarchyConfig.explore_return; Go-Explore's "return, then explore"): the
+# lookahead (m of planned path) of the top level's subgoals on the way to a rarely visited cell,
+# 0 = off (the paper's pi_e). Why an option: on the slow-point spiral pi_e's rows almost never
+# reach a "new" state, the frontier lying ~10 top attempts of -1 away, while the trained levels
+# follow routes over the visited cells 20 m ahead to their end (docs/results.md, "A top level
+# that plans over the run's own replay"). RETURN_CELL: the graph's cell (m), the visited-cells metric's.
+EXPLORE_RETURN = 0.0
+RETURN_CELL = 1.0
 HIDDEN = (64, 64, 64)  # HAC: 3 x 64 ReLU
 GAMMA = 0.98  # HAC
 CHAC_ETA = 0.5  # CHAC: weight of the extrinsic reward

@@ -42,6 +42,11 @@ class HierarchyConfig:
             that level, trained on the RND reward; only the top level may carry it) or
             ``"curiosity"`` (CHAC: a forward model whose error is an intrinsic reward).
         tau: probability that an episode's top level acts with pi_e (HACx: 0.6).
+        explore_return: ``L`` m (0: off, the paper's): pi_e's episodes first return to a visited
+            cell drawn with Go-Explore's count weight, the top level proposing subgoals ``L`` m
+            of path ahead over the visited cells' graph, and pi_e acts from where that ends
+            (:class:`~hacx_torchrl.frontier.FrontierReturn`; this project's option).
+        return_cell: cell size (m) of that graph.
         explore_critic: pi_e's critic output, ``"sigmoid"`` (HAC's, the default) or
             ``"linear"`` (:class:`~hacx_torchrl.level.BoundedCritic`; this project's option).
         input_scale: the networks' inputs, ``"raw"`` (HAC's), ``"bounds"`` (coordinates
@@ -91,6 +96,8 @@ class HierarchyConfig:
     num_replay_goals: int = D.NUM_REPLAY_GOALS
     exploration: ExplorationKind | Sequence[ExplorationKind] = "none"
     tau: float = D.TAU
+    explore_return: float = D.EXPLORE_RETURN
+    return_cell: float = D.RETURN_CELL
     explore_critic: str = D.EXPLORE_CRITIC
     input_scale: str = D.INPUT_SCALE
     goal_input: str = D.GOAL_INPUT
@@ -137,6 +144,14 @@ class HierarchyConfig:
         kinds = self.per_level("exploration")
         if "rnd" in kinds[:-1]:
             raise ValueError("HierarchyConfig.exploration: 'rnd' (pi_e) is supported on the top level only")
+        for name in ("explore_return", "return_cell"):
+            v = getattr(self, name)
+            if not _is_real(v) or not math.isfinite(v) or v < 0 or (name == "return_cell" and v == 0):
+                raise ValueError(f"HierarchyConfig.{name} must be a finite number {'> 0' if name == 'return_cell' else '>= 0'}"
+                                 f", got {v!r}")
+        if self.explore_return and (kinds[-1] != "rnd" or self.levels < 2):
+            raise ValueError(f"HierarchyConfig.explore_return applies to a hierarchy with pi_e on its top level "
+                             f"(exploration 'rnd', levels > 1), got {kinds} ({self.levels} levels)")
         if self.explore_critic not in D.EXPLORE_CRITICS:
             raise ValueError(f"HierarchyConfig.explore_critic: allowed values are {D.EXPLORE_CRITICS}, "
                              f"got {self.explore_critic!r}")

@@ -149,6 +149,10 @@ class RunConfig:
     search_target: str = _field(D.SEARCH_TARGET, "with --policy-search, what the top level's TD target bootstraps "
                                 "from: actor (DDPG's) or search (the same search at the next state)",
                                 choices=D.SEARCH_TARGETS)
+    explore_return: float = _field(D.EXPLORE_RETURN, "HACx: pi_e's episodes first return to a visited cell drawn "
+                                   "with Go-Explore's weight 1/sqrt(1 + visits), the top level's subgoals this many m "
+                                   "of path ahead over the visited cells' graph; pi_e acts from where the return ends "
+                                   "(0: off, the paper's)", low=0.0)
     collect: str = _field(D.COLLECT, "serial (HAC's: collect an episode, then learn from it) or ahead (the next "
                           "episode is collected in a second process while this one's updates run, with the actors "
                           "from before them: a one-episode policy lag, for a second core)", choices=D.COLLECTS)
@@ -185,6 +189,12 @@ class RunConfig:
         ):
             raise ConfigError("subgoal_range", f"needs {levels - 1} values (levels 1 to {levels - 1}) > 0 (finite), "
                                                f"got {list(self.subgoal_range)}")
+        if self.explore_return and (PRESETS[self.method].get("exploration") != "top" or levels == 1):
+            raise ConfigError("explore_return", f"applies to --method hacx (pi_e above other levels), got --method "
+                                                f"{self.method} with {levels} level(s)")
+        if self.explore_return and self.collect != "serial":
+            raise ConfigError("explore_return", f"needs --collect serial (the graph of visited cells lives in the "
+                                                f"collector), got --collect {self.collect}")
 
     @staticmethod
     def _check_field(f: dataclasses.Field, v: Any) -> None:

@@ -326,6 +326,9 @@ class Trainer:
             rnd = RNDCurriculum(input_low=spec.low, input_high=spec.high, seed=config.seed)
         self.rnd = rnd if hc.explores else None
         self._seed_everything(config.seed)
+        if config.collect == "ahead" and hc.explore_return:
+            raise ValueError("TrainerConfig.collect: 'ahead' collects in a copy of the collector, whose graph of "
+                             "visited cells (HierarchyConfig.explore_return) the learner's would not see; use 'serial'")
         self.collector = HierarchicalCollector(env, hierarchy, frames_per_batch=1)
         self.collector.set_seed(config.seed)
         self.device = torch.device(config.device)
@@ -429,6 +432,8 @@ class Trainer:
             "collect_time": t1 - t0, "learn_time": t2 - t1, "wall_time": self.wall_time, **metrics,
         }
         row["visited_cells"] = int((self.visits > 0).sum())
+        if "return_steps" in ep.keys():  # HierarchyConfig.explore_return
+            row.update({k: float(ep[k].float().nanmean()) for k in ("return_distance", "return_gap", "return_steps")})
         if self.rnd is not None:
             row["rnd_phase"] = self.rnd.phase
         self.logger.log(row)

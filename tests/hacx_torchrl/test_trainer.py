@@ -35,21 +35,39 @@ def _comparable(df: pd.DataFrame) -> pd.DataFrame:
     return df.drop(columns=[c for c in df.columns if "time" in c]).reset_index(drop=True)
 
 
-@pytest.mark.parametrize("method", ["hacx", "chac"])
-def test_resume_continues_exactly(tmp_path, method):
-    straight = make_trainer(tmp_path / "a", method).train()
+@pytest.mark.parametrize("method, kw", [("hacx", {}), ("chac", {}), ("hacx", {"explore_return": 2.0, "tau": 1.0})],
+                         ids=["hacx", "chac", "hacx-explore-return"])
+def test_resume_continues_exactly(tmp_path, method, kw):
+    straight = make_trainer(tmp_path / "a", method, **kw).train()
 
-    t = make_trainer(tmp_path / "b", method, episodes=3)
+    t = make_trainer(tmp_path / "b", method, episodes=3, **kw)
     t.train()
     sizes = [len(rb) for rb in t.buffers]
     # a later crash: rows after the checkpoint must disappear on resume
     t.logger.log({"episode": 3, "kind": "train", "success": 99.0})
-    resumed = make_trainer(tmp_path / "b", method)
+    resumed = make_trainer(tmp_path / "b", method, **kw)
     assert resumed.load_checkpoint()
     assert [len(rb) for rb in resumed.buffers] == sizes and resumed.episode == 3
     log = resumed.train()
     pd.testing.assert_frame_equal(_comparable(log), _comparable(straight), check_dtype=False)
     assert os.path.exists(tmp_path / "b" / "checkpoint" / "state.pt")
+
+
+def test_explore_return_rows_say_where_each_return_went(tmp_path):
+    t = make_trainer(tmp_path, "hacx", episodes=4, explore_return=2.0, tau=1.0)
+    train = t.train().query("kind == 'train'")
+    first, later = train.iloc[0], train.iloc[1:]
+    assert first["return_steps"] == 0 and pd.isna(first["return_distance"])  # nothing recorded yet
+    assert (later["return_distance"] > 0).all() and (later["return_steps"] >= 1).all()
+    assert ((later["return_gap"] >= 0) & (later["return_gap"] <= later["return_distance"])).all()
+    assert len(t.collector.frontier) > 1
+
+
+def test_explore_return_refuses_collecting_ahead(tmp_path):
+    env = GoalEnv(hacx_envs.load("point", "reacher", task_kwargs={"random": 0}))
+    agent = Hierarchy(preset("hacx", levels=2, horizon=5, explore_return=2.0), env.hierarchy_spec)
+    with pytest.raises(ValueError, match="collect: 'ahead'"):
+        Trainer(env, agent, TrainerConfig(episodes=1, collect="ahead", progress=False), run_dir=str(tmp_path))
 
 
 def test_rows_and_learning_metrics(tmp_path):

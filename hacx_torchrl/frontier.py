@@ -1,0 +1,200 @@
+"""Go-Explore's return step for pi_e: first go back to a rarely visited place, then explore.
+
+On the slow-point spiral pi_e's rows almost never reach an RND-"new" state: the frontier lies
+200+ m of corridor from the start and a top-level attempt covers ~20 m, so pi_e would have to
+chain ten attempts that all pay -1 before one pays (docs/results.md, "A top level that plans
+over the run's own replay"). The same measurement showed the trained lower levels follow
+routes over the run's own experience to the end of what was visited. :class:`FrontierReturn`
+gives pi_e's episodes that route (Ecoffet et al. 2019, "return, then explore"): the
+collector's top level proposes its subgoals until it arrives (or stops gaining ground), and
+pi_e acts from there. A deviation from the paper, off by default
+(``HierarchyConfig.explore_return``).
+
+Its graph is built from the training episodes themselves: nodes are the ``cell`` m cells of
+the visited end-goal positions, an edge joins the cells of two consecutive states (no map, no
+critic). The return's target is a visited cell drawn with Go-Explore's count weight
+``1 / sqrt(1 + visits)``.
+"""
+
+from __future__ import annotations
+
+import heapq
+from typing import Sequence
+
+import numpy as np
+import torch
+
+__all__ = ["FrontierReturn"]
+
+
+class FrontierReturn:
+    """The visited cells' graph, and routes over it to a rarely visited cell.
+
+    Args:
+        cell: cell size (m) of the graph's nodes.
+        lookahead: each proposed subgoal lies about this many m of planned path ahead.
+        rest_dims: subgoal coordinates set to 0 in the proposed subgoals (velocities: arrive at rest).
+
+    :meth:`record` adds one episode's states: their end-goal positions ``[n, 2]`` (consecutive,
+    so that the cells they cross are joined) and their subgoal projections ``[n, d]`` (a cell
+    proposes the first one recorded in it, at rest). :meth:`plan` draws a target and returns
+    the planned distance to it; :meth:`subgoal` then gives the next subgoal, or ``None`` once
+    the return is over: the target's cell reached, or an attempt that gained less than one cell
+    of planned path.
+
+    >>> f = FrontierReturn(cell=1.0, lookahead=2.0)
+    >>> xy = np.array([[0.5, 0.5], [1.5, 0.5], [2.5, 0.5], [3.5, 0.5]])
+    >>> f.record(xy, xy)
+    >>> f.weights().round(3).tolist()  # every cell visited once
+    [0.707, 0.707, 0.707, 0.707]
+    >>> f.plan(np.array([0.5, 0.5]), np.random.default_rng(0), target=3)
+    3.0
+    >>> f.subgoal(np.array([0.5, 0.5])).tolist(), f.subgoal(np.array([2.5, 0.5])).tolist()
+    ([2.5, 0.5], [3.5, 0.5])
+    >>> f.subgoal(np.array([3.5, 0.5])) is None  # arrived
+    True
+    """
+
+    def __init__(self, *, cell: float, lookahead: float, rest_dims: Sequence[int] = ()) -> None:
+        if not (np.isfinite(cell) and cell > 0) or not (np.isfinite(lookahead) and lookahead > 0):
+            raise ValueError(f"FrontierReturn: cell and lookahead must be finite numbers > 0, got {cell}, {lookahead}")
+        self.cell, self.lookahead, self.rest_dims = float(cell), float(lookahead), list(rest_dims)
+        self._index: dict[tuple[int, int], int] = {}
+        self._keys: list[tuple[int, int]] = []
+        self._neighbours: list[set[int]] = []
+        self._counts = np.zeros(0, dtype=np.int64)
+        self._rest: np.ndarray | None = None  # [n_cells, d]: the subgoal each cell proposes
+        self._distance = self._next = None  # the current route: distance to the target, next hop
+        self._target, self._remaining, self._first = -1, np.inf, True
+
+    def __len__(self) -> int:
+        return len(self._keys)
+
+    # ----- the graph -----
+    def record(self, xy: np.ndarray, subgoals: np.ndarray) -> None:
+        """Add one episode's consecutive states: positions ``[n, 2]``, subgoal projections ``[n, d]``."""
+        keys = np.floor(np.asarray(xy, dtype=np.float64)[:, :2] / self.cell).astype(np.int64)
+        uniq, first, inverse = np.unique(keys, axis=0, return_index=True, return_inverse=True)
+        ids = np.empty(len(uniq), dtype=np.int64)
+        new = []
+        keys_list = uniq.tolist()
+        for j in np.argsort(first).tolist():  # new cells numbered in the order they were first visited
+            key = tuple(keys_list[j])
+            c = self._index.get(key)
+            if c is None:
+                c = self._index[key] = len(self._keys)
+                self._keys.append(key)
+                self._neighbours.append(set())
+                new.append(j)
+            ids[j] = c
+        cells = ids[inverse.reshape(-1)]
+        self._counts = np.concatenate([self._counts, np.zeros(len(new), dtype=np.int64)])
+        np.add.at(self._counts, cells, 1)
+        if new:
+            rest = np.array(subgoals, dtype=np.float64)[first[new]]  # in the order of their ids
+            rest[:, self.rest_dims] = 0.0
+            self._rest = rest if self._rest is None else np.vstack([self._rest, rest])
+        step = cells[:-1] != cells[1:]
+        for a, b in set(zip(cells[:-1][step].tolist(), cells[1:][step].tolist())):
+            self._neighbours[a].add(b)
+            self._neighbours[b].add(a)
+
+    def weights(self) -> np.ndarray:
+        """Each cell's weight as a return target: Go-Explore's ``1 / sqrt(1 + visits)``."""
+        return 1.0 / np.sqrt(1.0 + self._counts)
+
+    def _centre(self, c: int) -> np.ndarray:
+        return (np.asarray(self._keys[c], dtype=np.float64) + 0.5) * self.cell
+
+    def _cell_of(self, xy: np.ndarray) -> int:
+        """The cell of ``xy``, or the nearest recorded one (a state recorded nowhere yet)."""
+        c = self._index.get(tuple(np.floor(np.asarray(xy[:2], dtype=np.float64) / self.cell).astype(np.int64).tolist()))
+        if c is not None:
+            return c
+        centres = (np.asarray(self._keys, dtype=np.float64) + 0.5) * self.cell
+        return int(np.linalg.norm(centres - np.asarray(xy[:2]), axis=1).argmin())
+
+    def _dijkstra(self, source: int) -> tuple[np.ndarray, np.ndarray]:
+        n = len(self._keys)
+        dist, nxt = np.full(n, np.inf), np.full(n, -1, dtype=np.int64)
+        dist[source] = 0.0
+        heap = [(0.0, source)]
+        while heap:
+            d, a = heapq.heappop(heap)
+            if d > dist[a]:
+                continue
+            ca = self._centre(a)
+            for b in self._neighbours[a]:
+                nd = d + float(np.linalg.norm(self._centre(b) - ca))
+                if nd < dist[b]:
+                    dist[b], nxt[b] = nd, a  # from b, the way to the source goes through a
+                    heapq.heappush(heap, (nd, b))
+        return dist, nxt
+
+    # ----- one return -----
+    def plan(self, xy: np.ndarray, rng: np.random.Generator, *, target: int | None = None) -> float:
+        """Draw a target (or take cell ``target``) reachable from ``xy``'s cell; return the planned
+        distance to it (m; ``0.0``: nothing to return to)."""
+        self._distance = None
+        if not len(self):
+            return 0.0
+        start = self._cell_of(xy)
+        reach, _ = self._dijkstra(start)
+        if target is None:
+            w = np.where(np.isfinite(reach), self.weights(), 0.0)
+            w[start] = 0.0
+            if w.sum() <= 0:
+                return 0.0
+            target = int(rng.choice(len(w), p=w / w.sum()))
+        self._target = int(target)
+        self._distance, self._next = self._dijkstra(self._target)
+        self._remaining, self._first = float(self._distance[start]), True
+        return self._remaining
+
+    def subgoal(self, xy: np.ndarray) -> np.ndarray | None:
+        """The next subgoal of the return from ``xy``, or ``None``: the return is over."""
+        if self._distance is None:
+            return None
+        c = self._cell_of(xy)
+        remaining = float(self._distance[c])
+        gained, self._remaining = self._remaining - remaining, remaining
+        if c == self._target or not np.isfinite(remaining) or (not self._first and gained < self.cell - 1e-9):
+            self._distance = None  # arrived, cut off, or the last attempt gained less than a cell
+            return None
+        self._first = False
+        ahead = c
+        while ahead != self._target and remaining - self._distance[ahead] < self.lookahead:
+            ahead = int(self._next[ahead])
+        return self._rest[ahead].copy()
+
+    @property
+    def remaining(self) -> float:
+        """Planned distance (m) from where the last subgoal was asked to the target."""
+        return self._remaining
+
+    # ----- state -----
+    def state_dict(self) -> dict:
+        """The graph as tensors (a checkpoint's part; the current route is an episode's and not saved)."""
+        edges = sorted((a, b) for a, nb in enumerate(self._neighbours) for b in nb if a < b)
+        d = 0 if self._rest is None else self._rest.shape[1]
+        return {"cells": torch.tensor(self._keys, dtype=torch.int64).reshape(-1, 2),
+                "counts": torch.from_numpy(self._counts.copy()),
+                "rest": torch.from_numpy(self._rest.copy()) if self._rest is not None else torch.zeros(0, d),
+                "edges": torch.tensor(edges, dtype=torch.int64).reshape(-1, 2)}
+
+    def load_state_dict(self, state: dict) -> None:
+        cells, counts, rest, edges = (state[k].numpy() for k in ("cells", "counts", "rest", "edges"))
+        n = len(cells)
+        if counts.shape != (n,) or len(rest) != n or (len(edges) and not (0 <= edges.min() and edges.max() < n)):
+            raise ValueError(f"FrontierReturn.load_state_dict: {n} cells with {counts.shape} counts, {len(rest)} "
+                             f"subgoals and edges within [{edges.min() if len(edges) else 0}, "
+                             f"{edges.max() if len(edges) else 0}]")
+        self._keys = [tuple(k) for k in cells.tolist()]
+        self._index = {k: i for i, k in enumerate(self._keys)}
+        self._counts = counts.astype(np.int64).copy()
+        self._rest = rest.astype(np.float64).copy() if n else None
+        self._neighbours = [set() for _ in range(n)]
+        for a, b in edges.tolist():
+            self._neighbours[a].add(b)
+            self._neighbours[b].add(a)
+        self._distance = None

@@ -1,0 +1,141 @@
+"""pi_e's return step (FrontierReturn): the visited cells' graph, hand-derived, and the collector's use of it."""
+
+from __future__ import annotations
+
+import functools
+
+import numpy as np
+import pytest
+
+import hacx_envs
+from hacx_envs import layouts
+from hacx_torchrl import GoalEnv, HierarchicalCollector, Hierarchy, preset
+from hacx_torchrl.frontier import FrontierReturn
+
+# A U of 1 m cells: up the left column, across the top, down the right one. (0, 0) and (2, 0) are
+# 2 m apart in straight line and 6 cells apart along what was visited.
+U = np.array([[0, 0], [0, 1], [0, 2], [1, 2], [2, 2], [2, 1], [2, 0]]) + 0.5
+
+
+def test_routes_follow_the_visited_cells_not_the_straight_line():
+    f = FrontierReturn(cell=1.0, lookahead=2.0)
+    f.record(U, U)
+    assert len(f) == 7
+    assert f.plan(U[0], np.random.default_rng(0), target=6) == 6.0
+    assert f.subgoal(U[0]).tolist() == [0.5, 2.5]  # two cells along the U, not towards (2, 0)
+    assert f.subgoal(U[2]).tolist() == [2.5, 2.5]
+    assert f.subgoal(U[4]).tolist() == [2.5, 0.5]  # the target is within the lookahead: itself
+    assert f.subgoal(U[6]) is None and f.remaining == 0.0  # arrived
+
+
+def test_an_attempt_that_gains_less_than_a_cell_ends_the_return():
+    f = FrontierReturn(cell=1.0, lookahead=2.0)
+    f.record(U, U)
+    f.plan(U[0], np.random.default_rng(0), target=6)
+    assert f.subgoal(U[0]) is not None  # the first subgoal is always given
+    assert f.subgoal(U[0] + 0.3) is None and f.remaining == 6.0  # still in the start's cell
+    assert f.subgoal(U[3]) is None  # over until the next plan()
+
+
+def test_targets_are_drawn_by_count_weight_among_the_cells_reachable_from_the_start():
+    f = FrontierReturn(cell=1.0, lookahead=2.0)
+    # cell (0, 0) visited 3 times, (1, 0) once, (2, 0) twice, then an episode elsewhere: (5, 5)-(6, 5)
+    f.record(np.array([[0.5, 0.5], [0.2, 0.2], [0.7, 0.7], [1.5, 0.5], [2.5, 0.5], [2.6, 0.4]]), np.zeros((6, 2)))
+    f.record(np.array([[5.5, 5.5], [6.5, 5.5]]), np.zeros((2, 2)))
+    np.testing.assert_allclose(f.weights(), [1 / 2, 1 / np.sqrt(2), 1 / np.sqrt(3), 1 / np.sqrt(2), 1 / np.sqrt(2)])
+    rng = np.random.default_rng(1)
+    draws = [f.plan(np.array([0.5, 0.5]), rng) for _ in range(3000)]
+    # never the start's own cell nor the unreachable episode; (1, 0) : (2, 0) as sqrt(3) : sqrt(2)
+    assert set(draws) == {1.0, 2.0}
+    share = draws.count(1.0) / len(draws)
+    assert abs(share - np.sqrt(3) / (np.sqrt(3) + np.sqrt(2))) < 0.03
+
+
+def test_proposed_subgoals_are_at_rest_and_the_graph_survives_its_state_dict():
+    f = FrontierReturn(cell=1.0, lookahead=1.0, rest_dims=[2, 3])
+    sub = np.hstack([U, np.ones((7, 2))])  # (x, y, vx, vy): moving when recorded
+    f.record(U, sub)
+    g = FrontierReturn(cell=1.0, lookahead=1.0, rest_dims=[2, 3])
+    g.load_state_dict(f.state_dict())
+    for h in (f, g):
+        h.plan(U[0], np.random.default_rng(0), target=6)
+        assert h.subgoal(U[0]).tolist() == [0.5, 1.5, 0.0, 0.0]
+    np.testing.assert_array_equal(g.weights(), f.weights())
+    bad = f.state_dict()
+    bad["edges"][0, 0] = 99
+    with pytest.raises(ValueError, match="edges within"):
+        g.load_state_dict(bad)
+    with pytest.raises(ValueError, match="cell and lookahead"):
+        FrontierReturn(cell=0.0, lookahead=1.0)
+
+
+def test_empty_graph_or_a_lone_cell_plans_no_return():
+    f = FrontierReturn(cell=1.0, lookahead=1.0)
+    assert f.plan(np.zeros(2), np.random.default_rng(0)) == 0.0 and f.subgoal(np.zeros(2)) is None
+    f.record(np.array([[0.5, 0.5]]), np.zeros((1, 2)))
+    assert f.plan(np.array([0.5, 0.5]), np.random.default_rng(0)) == 0.0
+
+
+def _spiral_collector(tau: float, explore_return: float = 4.0):
+    env = GoalEnv(hacx_envs.load("point", "spiral_maze", task_kwargs={"random": 0}))
+    agent = Hierarchy(preset("hacx", levels=2, horizon=[20, 12], tau=tau, explore_return=explore_return,
+                             noise=0.0, random_action_prob=0.0, subgoal_test_prob=0.0), env.hierarchy_spec)
+    seek = lambda obs, goal: np.clip(goal[:2] - obs[:2] - 0.5 * obs[2:4], -1.0, 1.0)  # noqa: E731
+    explored = []
+    stay = lambda obs, goal: (explored.append(obs[:2].copy()), obs[:2].copy())[1]  # noqa: E731
+    col = HierarchicalCollector(env, agent, frames_per_batch=1, max_frames_per_traj=400)
+    col.set_actors(([seek, stay], stay))
+    return env.base_env.task.layout, col, explored
+
+
+def test_pi_es_episode_returns_over_the_recorded_corridor_then_pi_e_acts():
+    layout, col, explored = _spiral_collector(tau=1.0)
+    # a recorded episode: the corridor middle's shortest path (>= 1 m from the walls) from the start to 30 m along
+    grid = layouts.occupancy_grid(layout, cell=0.5, margin=1.0)
+    dist = layouts.path_distances(grid, (layout.start.low + layout.start.high) / 2)
+    cell = np.unravel_index(np.where(np.isfinite(dist) & (dist <= 30.0), dist, -1).argmax(), dist.shape)
+    path = [cell]
+    while dist[cell] > 0:  # downhill to the start, one 4-neighbour at a time
+        cell = min(((cell[0] + a, cell[1] + b) for a, b in ((1, 0), (-1, 0), (0, 1), (0, -1))
+                    if 0 <= cell[0] + a < dist.shape[0] and 0 <= cell[1] + b < dist.shape[1]), key=lambda c: dist[c])
+        path.append(cell)
+    xy = np.array([grid.center(*c) for c in path[::-1]])
+    col.frontier.record(xy, xy)
+    target = col.frontier._cell_of(xy[-1])
+    col.frontier.plan = functools.partial(col.frontier.plan, target=target)
+    batch = col.rollout()
+    ep = batch["episodes"]
+    assert bool(ep["explore"][0]) and 25.0 <= float(ep["return_distance"][0]) <= 40.0
+    assert float(ep["return_gap"][0]) == 0.0  # arrived
+    steps = int(ep["return_steps"][0])
+    assert 0 < steps < int(ep["steps"][0])
+    # pi_e took over where the return ended: its first call stands by the target's subgoal
+    assert explored and np.linalg.norm(explored[0] - col.frontier._rest[target]) < 1.0
+    # the top level's rows of the return are stored like any attempt's
+    assert batch["level_1"].numel() > 0
+    # the episode was recorded: the graph grew from where pi_e stood
+    assert len(col.frontier) >= 1
+
+
+def test_no_return_in_pi_gs_episodes_and_in_test_episodes():
+    _, col, explored = _spiral_collector(tau=0.0)
+    col.frontier.record(np.array([[0.5, 0.5], [1.5, 0.5]]), np.zeros((2, 2)))
+    ep = col.rollout()["episodes"]
+    assert not bool(ep["explore"][0]) and np.isnan(float(ep["return_distance"][0])) and int(ep["return_steps"][0]) == 0
+    n = len(col.frontier)
+    col.evaluate(1)
+    assert len(col.frontier) == n  # test episodes are not recorded
+    sd = col.state_dict()
+    _, other, _ = _spiral_collector(tau=0.0)
+    other.load_state_dict(sd)
+    assert len(other.frontier) == n
+    _, plain, _ = _spiral_collector(tau=0.0, explore_return=0.0)
+    with pytest.raises(ValueError, match="explore_return's graph is there"):
+        plain.load_state_dict(sd)
+
+
+def test_explore_return_is_refused_without_pi_e():
+    with pytest.raises(ValueError, match="explore_return applies"):
+        preset("hac", levels=2, explore_return=5.0)
+    with pytest.raises(ValueError, match="explore_return must be"):
+        preset("hacx", levels=2, explore_return=-1.0)
