@@ -249,7 +249,7 @@ class HierarchicalCollector(Collector):
         self.frontier = None
         if cfg.explore_return:
             names = spec.subgoal.names or ()
-            self.frontier = FrontierReturn(cell=cfg.return_cell, lookahead=cfg.explore_return,
+            self.frontier = FrontierReturn(cell=cfg.return_cell, lookahead=cfg.explore_return, patience=cfg.return_patience,
                                            rest_dims=[j for j, n in enumerate(names) if n.startswith("v")])
             self._sub_trace = np.empty((self.max_actions + 1, spec.subgoal.dim))
 
@@ -437,10 +437,12 @@ class HierarchicalCollector(Collector):
 
     def _act(self, i: int, state: np.ndarray, goal: np.ndarray, subgoal_test: bool) -> tuple[np.ndarray, bool]:
         if self._returning and i == self.k - 1:
-            subgoal = self.frontier.subgoal(self._trace[self._steps])
+            subgoal = self.frontier.subgoal(self._trace[self._steps], self._steps)
             if subgoal is not None:  # on the way back: the route's subgoal, untested, no noise
                 return np.clip(subgoal, *action_box(state, self.low[i], self.high[i], self.box[i])), False
             self._end_return()
+        elif self._returning:  # the levels below follow the return greedily: its exploration is pi_e's, after
+            return self._actors[i](state, goal), False
         if self._explore and i == self.k - 1:
             actor, goal = self._explorer, None  # pi_e(s): no goal input
         else:

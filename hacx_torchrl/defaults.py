@@ -27,6 +27,11 @@ TAU = 0.6  # the paper: probability that pi_e drives an episode's top level
 # that plans over the run's own replay"). RETURN_CELL: the graph's cell (m), the visited-cells metric's.
 EXPLORE_RETURN = 0.0
 RETURN_CELL = 1.0
+# Actions without a cell of planned path gained before the return gives up. Why not "one attempt":
+# at 300 episodes on the spiral the median attempt of levels 0-2 under 4-8 m waypoints gains
+# nothing, yet they reach the corridor's end (diagnose.py --waypoints, docs/results.md "pi_e's
+# return step"); one level-2 attempt is at most 1,000 actions there.
+RETURN_PATIENCE = 500
 HIDDEN = (64, 64, 64)  # HAC: 3 x 64 ReLU
 GAMMA = 0.98  # HAC
 CHAC_ETA = 0.5  # CHAC: weight of the extrinsic reward

@@ -33,6 +33,7 @@ class FrontierReturn:
     Args:
         cell: cell size (m) of the graph's nodes.
         lookahead: each proposed subgoal lies about this many m of planned path ahead.
+        patience: actions without a cell gained after which the return gives up.
         rest_dims: subgoal coordinates set to 0 in the proposed subgoals (velocities: arrive at rest).
 
     :meth:`record` adds one episode's states: their end-goal positions ``[n, 2]`` (consecutive,
@@ -42,30 +43,33 @@ class FrontierReturn:
     the return is over: the target's cell reached, or an attempt that gained less than one cell
     of planned path.
 
-    >>> f = FrontierReturn(cell=1.0, lookahead=2.0)
+    >>> f = FrontierReturn(cell=1.0, lookahead=2.0, patience=100)
     >>> xy = np.array([[0.5, 0.5], [1.5, 0.5], [2.5, 0.5], [3.5, 0.5]])
     >>> f.record(xy, xy)
     >>> f.weights().round(3).tolist()  # every cell visited once
     [0.707, 0.707, 0.707, 0.707]
     >>> f.plan(np.array([0.5, 0.5]), np.random.default_rng(0), target=3)
     3.0
-    >>> f.subgoal(np.array([0.5, 0.5])).tolist(), f.subgoal(np.array([2.5, 0.5])).tolist()
+    >>> f.subgoal(np.array([0.5, 0.5]), 0).tolist(), f.subgoal(np.array([2.5, 0.5]), 10).tolist()
     ([2.5, 0.5], [3.5, 0.5])
-    >>> f.subgoal(np.array([3.5, 0.5])) is None  # arrived
+    >>> f.subgoal(np.array([3.5, 0.5]), 20) is None  # arrived
     True
     """
 
-    def __init__(self, *, cell: float, lookahead: float, rest_dims: Sequence[int] = ()) -> None:
+    def __init__(self, *, cell: float, lookahead: float, patience: int, rest_dims: Sequence[int] = ()) -> None:
         if not (np.isfinite(cell) and cell > 0) or not (np.isfinite(lookahead) and lookahead > 0):
             raise ValueError(f"FrontierReturn: cell and lookahead must be finite numbers > 0, got {cell}, {lookahead}")
-        self.cell, self.lookahead, self.rest_dims = float(cell), float(lookahead), list(rest_dims)
+        if not (isinstance(patience, (int, np.integer)) and patience >= 1):
+            raise ValueError(f"FrontierReturn: patience must be an int >= 1 (actions), got {patience!r}")
+        self.cell, self.lookahead, self.patience = float(cell), float(lookahead), int(patience)
+        self.rest_dims = list(rest_dims)
         self._index: dict[tuple[int, int], int] = {}
         self._keys: list[tuple[int, int]] = []
         self._neighbours: list[set[int]] = []
         self._counts = np.zeros(0, dtype=np.int64)
         self._rest: np.ndarray | None = None  # [n_cells, d]: the subgoal each cell proposes
         self._distance = self._next = None  # the current route: distance to the target, next hop
-        self._target, self._remaining, self._first = -1, np.inf, True
+        self._target, self._remaining, self._best, self._best_step = -1, np.inf, np.inf, 0
 
     def __len__(self) -> int:
         return len(self._keys)
@@ -135,7 +139,7 @@ class FrontierReturn:
     def plan(self, xy: np.ndarray, rng: np.random.Generator, *, target: int | None = None) -> float:
         """Draw a target (or take cell ``target``) reachable from ``xy``'s cell; return the planned
         distance to it (m; ``0.0``: nothing to return to)."""
-        self._distance = None
+        self._distance, self._target = None, -1
         if not len(self):
             return 0.0
         start = self._cell_of(xy)
@@ -148,20 +152,22 @@ class FrontierReturn:
             target = int(rng.choice(len(w), p=w / w.sum()))
         self._target = int(target)
         self._distance, self._next = self._dijkstra(self._target)
-        self._remaining, self._first = float(self._distance[start]), True
+        self._remaining = self._best = float(self._distance[start])
+        self._best_step = 0
         return self._remaining
 
-    def subgoal(self, xy: np.ndarray) -> np.ndarray | None:
-        """The next subgoal of the return from ``xy``, or ``None``: the return is over."""
+    def subgoal(self, xy: np.ndarray, steps: int) -> np.ndarray | None:
+        """The next subgoal of the return from ``xy`` after ``steps`` actions of the episode, or
+        ``None``: the return is over (see the class)."""
         if self._distance is None:
             return None
         c = self._cell_of(xy)
-        remaining = float(self._distance[c])
-        gained, self._remaining = self._remaining - remaining, remaining
-        if c == self._target or not np.isfinite(remaining) or (not self._first and gained < self.cell - 1e-9):
-            self._distance = None  # arrived, cut off, or the last attempt gained less than a cell
+        self._remaining = remaining = float(self._distance[c])
+        if remaining <= self._best - self.cell + 1e-9:  # a new best by at least a cell
+            self._best, self._best_step = remaining, steps
+        if c == self._target or not np.isfinite(remaining) or steps - self._best_step > self.patience:
+            self._distance = None  # arrived, cut off, or no cell gained in `patience` actions
             return None
-        self._first = False
         ahead = c
         while ahead != self._target and remaining - self._distance[ahead] < self.lookahead:
             ahead = int(self._next[ahead])

@@ -47,6 +47,8 @@ class HierarchyConfig:
             of path ahead over the visited cells' graph, and pi_e acts from where that ends
             (:class:`~hacx_torchrl.frontier.FrontierReturn`; this project's option).
         return_cell: cell size (m) of that graph.
+        return_patience: actions without a cell of planned path gained after which the return
+            gives up and pi_e acts.
         explore_critic: pi_e's critic output, ``"sigmoid"`` (HAC's, the default) or
             ``"linear"`` (:class:`~hacx_torchrl.level.BoundedCritic`; this project's option).
         input_scale: the networks' inputs, ``"raw"`` (HAC's), ``"bounds"`` (coordinates
@@ -98,6 +100,7 @@ class HierarchyConfig:
     tau: float = D.TAU
     explore_return: float = D.EXPLORE_RETURN
     return_cell: float = D.RETURN_CELL
+    return_patience: int = D.RETURN_PATIENCE
     explore_critic: str = D.EXPLORE_CRITIC
     input_scale: str = D.INPUT_SCALE
     goal_input: str = D.GOAL_INPUT
@@ -149,6 +152,8 @@ class HierarchyConfig:
             if not _is_real(v) or not math.isfinite(v) or v < 0 or (name == "return_cell" and v == 0):
                 raise ValueError(f"HierarchyConfig.{name} must be a finite number {'> 0' if name == 'return_cell' else '>= 0'}"
                                  f", got {v!r}")
+        if not _is_int(self.return_patience) or self.return_patience < 1:
+            raise ValueError(f"HierarchyConfig.return_patience must be an int >= 1 (actions), got {self.return_patience!r}")
         if self.explore_return and (kinds[-1] != "rnd" or self.levels < 2):
             raise ValueError(f"HierarchyConfig.explore_return applies to a hierarchy with pi_e on its top level "
                              f"(exploration 'rnd', levels > 1), got {kinds} ({self.levels} levels)")

@@ -18,27 +18,32 @@ U = np.array([[0, 0], [0, 1], [0, 2], [1, 2], [2, 2], [2, 1], [2, 0]]) + 0.5
 
 
 def test_routes_follow_the_visited_cells_not_the_straight_line():
-    f = FrontierReturn(cell=1.0, lookahead=2.0)
+    f = FrontierReturn(cell=1.0, lookahead=2.0, patience=100)
     f.record(U, U)
     assert len(f) == 7
     assert f.plan(U[0], np.random.default_rng(0), target=6) == 6.0
-    assert f.subgoal(U[0]).tolist() == [0.5, 2.5]  # two cells along the U, not towards (2, 0)
-    assert f.subgoal(U[2]).tolist() == [2.5, 2.5]
-    assert f.subgoal(U[4]).tolist() == [2.5, 0.5]  # the target is within the lookahead: itself
-    assert f.subgoal(U[6]) is None and f.remaining == 0.0  # arrived
+    assert f.subgoal(U[0], 0).tolist() == [0.5, 2.5]  # two cells along the U, not towards (2, 0)
+    assert f.subgoal(U[2], 10).tolist() == [2.5, 2.5]
+    assert f.subgoal(U[4], 20).tolist() == [2.5, 0.5]  # the target is within the lookahead: itself
+    assert f.subgoal(U[6], 30) is None and f.remaining == 0.0  # arrived
 
 
-def test_an_attempt_that_gains_less_than_a_cell_ends_the_return():
-    f = FrontierReturn(cell=1.0, lookahead=2.0)
+def test_the_return_gives_up_after_patience_actions_without_a_cell_gained():
+    f = FrontierReturn(cell=1.0, lookahead=2.0, patience=100)
     f.record(U, U)
     f.plan(U[0], np.random.default_rng(0), target=6)
-    assert f.subgoal(U[0]) is not None  # the first subgoal is always given
-    assert f.subgoal(U[0] + 0.3) is None and f.remaining == 6.0  # still in the start's cell
-    assert f.subgoal(U[3]) is None  # over until the next plan()
+    assert f.subgoal(U[0], 0) is not None
+    assert f.subgoal(U[0] + 0.3, 100) is not None  # still in the start's cell, but within patience
+    assert f.subgoal(U[1], 150) is not None  # a cell gained at 150: patience counts from here
+    assert f.subgoal(U[1] + 0.3, 250) is not None
+    assert f.subgoal(U[0], 251) is None and f.remaining == 6.0  # back at the start, 101 actions on
+    assert f.subgoal(U[3], 260) is None  # over until the next plan()
+    with pytest.raises(ValueError, match="patience"):
+        FrontierReturn(cell=1.0, lookahead=1.0, patience=0)
 
 
 def test_targets_are_drawn_by_count_weight_among_the_cells_reachable_from_the_start():
-    f = FrontierReturn(cell=1.0, lookahead=2.0)
+    f = FrontierReturn(cell=1.0, lookahead=2.0, patience=100)
     # cell (0, 0) visited 3 times, (1, 0) once, (2, 0) twice, then an episode elsewhere: (5, 5)-(6, 5)
     f.record(np.array([[0.5, 0.5], [0.2, 0.2], [0.7, 0.7], [1.5, 0.5], [2.5, 0.5], [2.6, 0.4]]), np.zeros((6, 2)))
     f.record(np.array([[5.5, 5.5], [6.5, 5.5]]), np.zeros((2, 2)))
@@ -52,34 +57,35 @@ def test_targets_are_drawn_by_count_weight_among_the_cells_reachable_from_the_st
 
 
 def test_proposed_subgoals_are_at_rest_and_the_graph_survives_its_state_dict():
-    f = FrontierReturn(cell=1.0, lookahead=1.0, rest_dims=[2, 3])
+    f = FrontierReturn(cell=1.0, lookahead=1.0, patience=100, rest_dims=[2, 3])
     sub = np.hstack([U, np.ones((7, 2))])  # (x, y, vx, vy): moving when recorded
     f.record(U, sub)
-    g = FrontierReturn(cell=1.0, lookahead=1.0, rest_dims=[2, 3])
+    g = FrontierReturn(cell=1.0, lookahead=1.0, patience=100, rest_dims=[2, 3])
     g.load_state_dict(f.state_dict())
     for h in (f, g):
         h.plan(U[0], np.random.default_rng(0), target=6)
-        assert h.subgoal(U[0]).tolist() == [0.5, 1.5, 0.0, 0.0]
+        assert h.subgoal(U[0], 0).tolist() == [0.5, 1.5, 0.0, 0.0]
     np.testing.assert_array_equal(g.weights(), f.weights())
     bad = f.state_dict()
     bad["edges"][0, 0] = 99
     with pytest.raises(ValueError, match="edges within"):
         g.load_state_dict(bad)
     with pytest.raises(ValueError, match="cell and lookahead"):
-        FrontierReturn(cell=0.0, lookahead=1.0)
+        FrontierReturn(cell=0.0, lookahead=1.0, patience=100)
 
 
 def test_empty_graph_or_a_lone_cell_plans_no_return():
-    f = FrontierReturn(cell=1.0, lookahead=1.0)
-    assert f.plan(np.zeros(2), np.random.default_rng(0)) == 0.0 and f.subgoal(np.zeros(2)) is None
+    f = FrontierReturn(cell=1.0, lookahead=1.0, patience=100)
+    assert f.plan(np.zeros(2), np.random.default_rng(0)) == 0.0 and f.subgoal(np.zeros(2), 0) is None
     f.record(np.array([[0.5, 0.5]]), np.zeros((1, 2)))
     assert f.plan(np.array([0.5, 0.5]), np.random.default_rng(0)) == 0.0
 
 
-def _spiral_collector(tau: float, explore_return: float = 4.0):
+def _spiral_collector(tau: float, explore_return: float = 4.0, random_action_prob: float = 0.0):
     env = GoalEnv(hacx_envs.load("point", "spiral_maze", task_kwargs={"random": 0}))
     agent = Hierarchy(preset("hacx", levels=2, horizon=[20, 12], tau=tau, explore_return=explore_return,
-                             noise=0.0, random_action_prob=0.0, subgoal_test_prob=0.0), env.hierarchy_spec)
+                             noise=0.0, random_action_prob=random_action_prob, subgoal_test_prob=0.0),
+                      env.hierarchy_spec)
     seek = lambda obs, goal: np.clip(goal[:2] - obs[:2] - 0.5 * obs[2:4], -1.0, 1.0)  # noqa: E731
     explored = []
     stay = lambda obs, goal: (explored.append(obs[:2].copy()), obs[:2].copy())[1]  # noqa: E731
@@ -88,8 +94,10 @@ def _spiral_collector(tau: float, explore_return: float = 4.0):
     return env.base_env.task.layout, col, explored
 
 
-def test_pi_es_episode_returns_over_the_recorded_corridor_then_pi_e_acts():
-    layout, col, explored = _spiral_collector(tau=1.0)
+@pytest.mark.parametrize("random_action_prob", [0.0, 1.0])
+def test_pi_es_episode_returns_over_the_recorded_corridor_then_pi_e_acts(random_action_prob):
+    # 1.0: every training action random, except the return's (the top's route, the levels below greedy)
+    layout, col, explored = _spiral_collector(tau=1.0, random_action_prob=random_action_prob)
     # a recorded episode: the corridor middle's shortest path (>= 1 m from the walls) from the start to 30 m along
     grid = layouts.occupancy_grid(layout, cell=0.5, margin=1.0)
     dist = layouts.path_distances(grid, (layout.start.low + layout.start.high) / 2)
@@ -109,8 +117,8 @@ def test_pi_es_episode_returns_over_the_recorded_corridor_then_pi_e_acts():
     assert float(ep["return_gap"][0]) == 0.0  # arrived
     steps = int(ep["return_steps"][0])
     assert 0 < steps < int(ep["steps"][0])
-    # pi_e took over where the return ended: its first call stands by the target's subgoal
-    assert explored and np.linalg.norm(explored[0] - col.frontier._rest[target]) < 1.0
+    if random_action_prob == 0.0:  # pi_e took over where the return ended: its first call stands by the target
+        assert explored and np.linalg.norm(explored[0] - col.frontier._rest[target]) < 1.0
     # the top level's rows of the return are stored like any attempt's
     assert batch["level_1"].numel() > 0
     # the episode was recorded: the graph grew from where pi_e stood

@@ -58,8 +58,11 @@ def test_explore_return_rows_say_where_each_return_went(tmp_path):
     train = t.train().query("kind == 'train'")
     first, later = train.iloc[0], train.iloc[1:]
     assert first["return_steps"] == 0 and pd.isna(first["return_distance"])  # nothing recorded yet
-    assert (later["return_distance"] > 0).all() and (later["return_steps"] >= 1).all()
-    assert ((later["return_gap"] >= 0) & (later["return_gap"] <= later["return_distance"])).all()
+    # the reacher's starts are random: a start with no recorded cell connected to it plans no return (0 m)
+    went = later[later["return_distance"] > 0]
+    assert len(went) >= 2 and (went["return_steps"] >= 1).all() and (later["return_distance"] >= 0).all()
+    assert ((went["return_gap"] >= 0) & (went["return_gap"] <= went["return_distance"])).all()
+    assert (later[later["return_distance"] == 0]["return_steps"] == 0).all()
     assert len(t.collector.frontier) > 1
 
 
