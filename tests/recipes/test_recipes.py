@@ -175,6 +175,11 @@ def test_noise_random_and_pretrain_flags_reach_the_run(tmp_path):
     assert build_run(defaults, str(tmp_path / "default")).agent.levels[-1].action_range is None  # anywhere (HAC)
     assert build_run(defaults, str(tmp_path / "default")).agent.config.penalty_goals == "goal"  # HAC's
     assert build_run(defaults, str(tmp_path / "default")).config.collect == D.COLLECT == "serial"  # HAC's loop
+    assert build_run(defaults, str(tmp_path / "default")).collector.frontier is None  # the paper's pi_e: no return
+    [ret] = configs_from_args(parser, parser.parse_args(["--walker", "point", "--explore-return", "10"]), "reacher")
+    frontier = build_run(ret, str(tmp_path / "return")).collector.frontier
+    assert (frontier.lookahead, frontier.cell, frontier.patience) == (10.0, D.RETURN_CELL, D.RETURN_PATIENCE)
+    assert frontier.rest_dims == []  # the point's default subgoal: (x, y)
     assert build_run(defaults, str(tmp_path / "default")).learners[0].loss.action_l2 == D.ACTION_L2 == 0.0  # HAC's
     assert build_run(defaults, str(tmp_path / "default")).learners[1].loss.preact_l2 == D.PREACT_L2 == 0.0  # HAC's
     assert build_run(defaults, str(tmp_path / "default")).learners[1].loss.target_margin == D.TARGET_MARGIN == 0.0
