@@ -851,8 +851,8 @@ class ExperienceGraph:
     """Shortest paths to a goal over the transitions a replay buffer holds: no critic, no maze map.
 
     Nodes are the ``cell`` m cells that the transitions ``start_xy -> end_xy`` (``[n, 2]`` each)
-    start or end in; an edge ``c -> c'`` is a stored transition between them, as long as the shortest
-    such transition in straight line. The target is the goal's cell if a transition ended there
+    start or end in; an edge ``c -> c'`` is a stored transition between them, as long as the distance
+    between the two cells' centres. The target is the goal's cell if a transition ended there
     (``goal_visited``), else the visited cell nearest the goal in straight line (a guess, which in a
     maze may lie behind a wall). ``distance[c]`` (m) and ``attempts_to_target[c]`` (stored
     transitions) measure the shortest path from cell ``c`` to the target (inf: none).
@@ -876,13 +876,15 @@ class ExperienceGraph:
         inverse = inverse.reshape(-1)
         n = len(start_xy)
         src, dst = inverse[:n], inverse[n:]
-        length = np.linalg.norm(end_xy - start_xy, axis=1)
+        centres = (self.cells + 0.5) * cell
+        # an edge's length is its cells' centre distance: a transition's own length would make a
+        # 0.2 m step across a cell border count a few cm, and a route of such steps ~10x too short
+        length = np.linalg.norm(centres[dst] - centres[src], axis=1)
         self.reached = {int(c): end_xy[i] for i, c in reversed(list(enumerate(dst)))}  # the first stored state per cell
         into: dict[int, dict[int, float]] = {}  # reversed edges: into[c'][c] = length of c -> c'
         for a, b, d in zip(src.tolist(), dst.tolist(), length.tolist()):
-            if a != b and d < into.setdefault(b, {}).get(a, np.inf):
-                into[b][a] = d
-        centres = (self.cells + 0.5) * cell
+            if a != b:
+                into.setdefault(b, {})[a] = d
         hit = np.flatnonzero((self.cells == np.floor(self.goal_xy / cell)).all(axis=1))
         self.goal_visited = bool(len(hit)) and int(hit[0]) in self.reached
         ends = np.array(sorted(self.reached))  # the cells a transition ended in

@@ -400,7 +400,7 @@ def test_experience_graph_routes_over_stored_transitions_not_the_straight_line()
     longer = (np.array([[0.1, 0.5]]), np.array([[1.9, 0.5]]))  # the same edge (0,0) -> (1,0) again, 1.8 m
     g = ExperienceGraph(np.vstack([start, longer[0]]), np.vstack([end, longer[1]]), goal_xy=np.array([0.5, 2.5]))
     at = lambda xy: g.cell_of(np.array(xy))  # noqa: E731
-    assert g.goal_visited and g.distance[at([0.5, 0.5])] == 6.0  # the shortest of the duplicate edges
+    assert g.goal_visited and g.distance[at([0.5, 0.5])] == 6.0  # a duplicate edge is the same edge
     assert g.attempts_to_target[at([0.5, 0.5])] == 6 and g.attempts_to_target[at([2.5, 1.5])] == 3
     # 2.5 m ahead of the start: the first cell >= 2.5 m along the U, (2,1) after 3 m; its stored state
     assert g.subgoal(np.array([0.4, 0.6]), lookahead=2.5).tolist() == [2.5, 1.5]
@@ -411,6 +411,10 @@ def test_experience_graph_routes_over_stored_transitions_not_the_straight_line()
     assert not far.goal_visited and far.cells[far.target].tolist() == [0, 2]
     assert far.subgoal(np.array([0.5, 0.5]), lookahead=4.5).tolist() == [1.5, 2.5]  # 5 m along, short of the target
     assert far.subgoal(np.array([0.5, 0.5]), lookahead=100.0).tolist() == [0.5, 3.7]
+    # 0.1 m steps along a line: the border crossings are 0.1 m long, the route 4 cells of 1 m
+    xs = np.arange(0.05, 4.6, 0.1)
+    line = ExperienceGraph(np.c_[xs[:-1], xs[:-1] * 0 + 0.5], np.c_[xs[1:], xs[1:] * 0 + 0.5], goal_xy=np.array([4.5, 0.5]))
+    assert line.distance[line.cell_of(np.array([0.5, 0.5]))] == pytest.approx(4.0)
     with pytest.raises(ValueError, match="one shape"):
         ExperienceGraph(start, end[:-1], goal_xy=np.zeros(2))
     with pytest.raises(ValueError, match="cell must be > 0"):
