@@ -40,8 +40,8 @@ class FrontierReturn:
     so that the cells they cross are joined) and their subgoal projections ``[n, d]`` (a cell
     proposes the first one recorded in it, at rest). :meth:`plan` draws a target and returns
     the planned distance to it; :meth:`subgoal` then gives the next subgoal, or ``None`` once
-    the return is over: the target's cell reached, or an attempt that gained less than one cell
-    of planned path.
+    the return is over: the target's cell reached, or ``patience`` actions since the planned
+    distance last shrank by a cell (attempts of the levels below often gain nothing, then a lot).
 
     >>> f = FrontierReturn(cell=1.0, lookahead=2.0, patience=100)
     >>> xy = np.array([[0.5, 0.5], [1.5, 0.5], [2.5, 0.5], [3.5, 0.5]])
