@@ -10,7 +10,6 @@ bounds, and a bottom level that does not move towards its subgoals.
 
 from __future__ import annotations
 
-import heapq
 from typing import Callable, Sequence
 
 import numpy as np
@@ -20,6 +19,7 @@ from tensordict import TensorDictBase
 from hacx_envs import layouts
 from hacx_envs.goal_spec import GoalSpace
 from hacx_torchrl.collector import level_key
+from hacx_torchrl.frontier import shortest_paths, walk_ahead
 from hacx_torchrl.goal_env import GoalEnv
 from hacx_torchrl.hierarchy import Hierarchy
 from hacx_torchrl.level import action_box
@@ -890,21 +890,9 @@ class ExperienceGraph:
         ends = np.array(sorted(self.reached))  # the cells a transition ended in
         self.target = int(hit[0]) if self.goal_visited else int(ends[np.linalg.norm(centres[ends] - self.goal_xy,
                                                                                    axis=1).argmin()])
-        # Dijkstra from the target over the reversed edges: the distance and next hop of every cell
-        k = len(self.cells)
-        self.distance, self.next_hop = np.full(k, np.inf), np.full(k, -1)
-        self.attempts_to_target = np.full(k, np.inf)
-        self.distance[self.target] = self.attempts_to_target[self.target] = 0.0
-        heap = [(0.0, self.target)]
-        while heap:
-            d, b = heapq.heappop(heap)
-            if d > self.distance[b]:
-                continue
-            for a, w in into.get(b, {}).items():
-                if d + w < self.distance[a]:
-                    self.distance[a], self.next_hop[a] = d + w, b
-                    self.attempts_to_target[a] = self.attempts_to_target[b] + 1
-                    heapq.heappush(heap, (d + w, a))
+        # shortest ways to the target: Dijkstra from it over the reversed edges
+        edges = [into.get(b, {}) for b in range(len(self.cells))]
+        self.distance, self.next_hop, self.attempts_to_target = shortest_paths(edges, self.target)
         self._centres, self._index = centres, {tuple(c): i for i, c in enumerate(self.cells.tolist())}
 
     def cell_of(self, xy: np.ndarray) -> int:
@@ -918,10 +906,7 @@ class ExperienceGraph:
     def subgoal(self, xy: np.ndarray, lookahead: float) -> np.ndarray:
         """A state the replay reached about ``lookahead`` m of planned path ahead of ``xy``; the goal
         itself once that is the target (reached or not: the level below then tries the last stretch)."""
-        c = self.cell_of(xy)
-        start = self.distance[c]
-        while c != self.target and start - self.distance[c] < lookahead:
-            c = int(self.next_hop[c])
+        c = walk_ahead(self.distance, self.next_hop, self.cell_of(xy), self.target, lookahead)
         if c == self.target:  # the last stop: the goal itself, from where the replay came closest to it
             return self.goal_xy.copy()
         return self.reached.get(c, self._centres[c]).copy()

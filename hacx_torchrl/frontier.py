@@ -19,12 +19,40 @@ critic). The return's target is a visited cell drawn with Go-Explore's count wei
 from __future__ import annotations
 
 import heapq
-from typing import Sequence
+from typing import Mapping, Sequence
 
 import numpy as np
 import torch
 
-__all__ = ["FrontierReturn"]
+__all__ = ["FrontierReturn", "shortest_paths", "walk_ahead"]
+
+
+def shortest_paths(edges: Sequence[Mapping[int, float]], source: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Dijkstra from ``source`` over ``edges[a] = {b: length}``: each node's distance to ``source``,
+    its next hop on the way there (``-1``: none) and the number of edges on that way (inf: no way).
+    Pass the reversed edges of a directed graph to get the ways *to* ``source``."""
+    n = len(edges)
+    dist, nxt, hops = np.full(n, np.inf), np.full(n, -1, dtype=np.int64), np.full(n, np.inf)
+    dist[source] = hops[source] = 0.0
+    heap = [(0.0, source)]
+    while heap:
+        d, a = heapq.heappop(heap)
+        if d > dist[a]:
+            continue
+        for b, w in edges[a].items():
+            if d + w < dist[b]:
+                dist[b], nxt[b], hops[b] = d + w, a, hops[a] + 1  # from b, the way goes through a
+                heapq.heappush(heap, (d + w, b))
+    return dist, nxt, hops
+
+
+def walk_ahead(distance: np.ndarray, next_hop: np.ndarray, cell: int, target: int, lookahead: float) -> int:
+    """The first node on ``cell``'s shortest way to ``target`` at least ``lookahead`` closer to it
+    (or ``target``), with ``distance`` / ``next_hop`` from :func:`shortest_paths` from ``target``."""
+    start = distance[cell]
+    while cell != target and start - distance[cell] < lookahead:
+        cell = int(next_hop[cell])
+    return cell
 
 
 class FrontierReturn:
@@ -65,7 +93,8 @@ class FrontierReturn:
         self.rest_dims = list(rest_dims)
         self._index: dict[tuple[int, int], int] = {}
         self._keys: list[tuple[int, int]] = []
-        self._neighbours: list[set[int]] = []
+        self._neighbours: list[dict[int, float]] = []  # neighbour -> centre distance (m)
+        self._centres = np.zeros((0, 2))
         self._counts = np.zeros(0, dtype=np.int64)
         self._rest: np.ndarray | None = None  # [n_cells, d]: the subgoal each cell proposes
         self._distance = self._next = None  # the current route: distance to the target, next hop
@@ -88,10 +117,12 @@ class FrontierReturn:
             if c is None:
                 c = self._index[key] = len(self._keys)
                 self._keys.append(key)
-                self._neighbours.append(set())
+                self._neighbours.append({})
                 new.append(j)
             ids[j] = c
         cells = ids[inverse.reshape(-1)]
+        if new:
+            self._centres = np.vstack([self._centres, (uniq[new] + 0.5) * self.cell])  # in the order of their ids
         self._counts = np.concatenate([self._counts, np.zeros(len(new), dtype=np.int64)])
         np.add.at(self._counts, cells, 1)
         if new:
@@ -99,41 +130,23 @@ class FrontierReturn:
             rest[:, self.rest_dims] = 0.0
             self._rest = rest if self._rest is None else np.vstack([self._rest, rest])
         step = cells[:-1] != cells[1:]
-        for a, b in set(zip(cells[:-1][step].tolist(), cells[1:][step].tolist())):
-            self._neighbours[a].add(b)
-            self._neighbours[b].add(a)
+        self._join(zip(cells[:-1][step].tolist(), cells[1:][step].tolist()))
+
+    def _join(self, pairs) -> None:
+        for a, b in pairs:
+            if b not in self._neighbours[a]:
+                self._neighbours[a][b] = self._neighbours[b][a] = float(np.linalg.norm(self._centres[a] - self._centres[b]))
 
     def weights(self) -> np.ndarray:
         """Each cell's weight as a return target: Go-Explore's ``1 / sqrt(1 + visits)``."""
         return 1.0 / np.sqrt(1.0 + self._counts)
-
-    def _centre(self, c: int) -> np.ndarray:
-        return (np.asarray(self._keys[c], dtype=np.float64) + 0.5) * self.cell
 
     def _cell_of(self, xy: np.ndarray) -> int:
         """The cell of ``xy``, or the nearest recorded one (a state recorded nowhere yet)."""
         c = self._index.get(tuple(np.floor(np.asarray(xy[:2], dtype=np.float64) / self.cell).astype(np.int64).tolist()))
         if c is not None:
             return c
-        centres = (np.asarray(self._keys, dtype=np.float64) + 0.5) * self.cell
-        return int(np.linalg.norm(centres - np.asarray(xy[:2]), axis=1).argmin())
-
-    def _dijkstra(self, source: int) -> tuple[np.ndarray, np.ndarray]:
-        n = len(self._keys)
-        dist, nxt = np.full(n, np.inf), np.full(n, -1, dtype=np.int64)
-        dist[source] = 0.0
-        heap = [(0.0, source)]
-        while heap:
-            d, a = heapq.heappop(heap)
-            if d > dist[a]:
-                continue
-            ca = self._centre(a)
-            for b in self._neighbours[a]:
-                nd = d + float(np.linalg.norm(self._centre(b) - ca))
-                if nd < dist[b]:
-                    dist[b], nxt[b] = nd, a  # from b, the way to the source goes through a
-                    heapq.heappush(heap, (nd, b))
-        return dist, nxt
+        return int(np.linalg.norm(self._centres - np.asarray(xy[:2]), axis=1).argmin())
 
     # ----- one return -----
     def plan(self, xy: np.ndarray, rng: np.random.Generator, *, target: int | None = None) -> float:
@@ -143,7 +156,7 @@ class FrontierReturn:
         if not len(self):
             return 0.0
         start = self._cell_of(xy)
-        reach, _ = self._dijkstra(start)
+        reach = shortest_paths(self._neighbours, start)[0]
         if target is None:
             w = np.where(np.isfinite(reach), self.weights(), 0.0)
             w[start] = 0.0
@@ -151,7 +164,7 @@ class FrontierReturn:
                 return 0.0
             target = int(rng.choice(len(w), p=w / w.sum()))
         self._target = int(target)
-        self._distance, self._next = self._dijkstra(self._target)
+        self._distance, self._next, _ = shortest_paths(self._neighbours, self._target)
         self._remaining = self._best = float(self._distance[start])
         self._best_step = 0
         return self._remaining
@@ -168,10 +181,7 @@ class FrontierReturn:
         if c == self._target or not np.isfinite(remaining) or steps - self._best_step > self.patience:
             self._distance = None  # arrived, cut off, or no cell gained in `patience` actions
             return None
-        ahead = c
-        while ahead != self._target and remaining - self._distance[ahead] < self.lookahead:
-            ahead = int(self._next[ahead])
-        return self._rest[ahead].copy()
+        return self._rest[walk_ahead(self._distance, self._next, c, self._target, self.lookahead)].copy()
 
     @property
     def remaining(self) -> float:
@@ -199,8 +209,7 @@ class FrontierReturn:
         self._index = {k: i for i, k in enumerate(self._keys)}
         self._counts = counts.astype(np.int64).copy()
         self._rest = rest.astype(np.float64).copy() if n else None
-        self._neighbours = [set() for _ in range(n)]
-        for a, b in edges.tolist():
-            self._neighbours[a].add(b)
-            self._neighbours[b].add(a)
+        self._centres = (cells.reshape(-1, 2).astype(np.float64) + 0.5) * self.cell
+        self._neighbours = [{} for _ in range(n)]
+        self._join(edges.tolist())
         self._distance = None

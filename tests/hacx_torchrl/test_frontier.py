@@ -10,11 +10,21 @@ import pytest
 import hacx_envs
 from hacx_envs import layouts
 from hacx_torchrl import GoalEnv, HierarchicalCollector, Hierarchy, preset
-from hacx_torchrl.frontier import FrontierReturn
+from hacx_torchrl.frontier import FrontierReturn, shortest_paths, walk_ahead
 
 # A U of 1 m cells: up the left column, across the top, down the right one. (0, 0) and (2, 0) are
 # 2 m apart in straight line and 6 cells apart along what was visited.
 U = np.array([[0, 0], [0, 1], [0, 2], [1, 2], [2, 2], [2, 1], [2, 0]]) + 0.5
+
+
+def test_shortest_paths_prefer_the_shorter_detour_and_count_its_edges():
+    # 3 -> 0 directly is 5 m; 3 -> 2 -> 1 -> 0 is 1 + 1 + 1 = 3 m; node 4 has no way to 0.
+    edges = [{1: 1.0, 3: 5.0}, {2: 1.0}, {3: 1.0}, {}, {}]  # reversed: edges[b][a] = length of a -> b
+    dist, nxt, hops = shortest_paths(edges, 0)
+    assert dist.tolist() == [0.0, 1.0, 2.0, 3.0, np.inf] and hops.tolist() == [0, 1, 2, 3, np.inf]
+    assert nxt.tolist() == [-1, 0, 1, 2, -1]
+    assert walk_ahead(dist, nxt, 3, 0, 1.5) == 1  # 2 m closer: the first node >= 1.5 m ahead
+    assert walk_ahead(dist, nxt, 3, 0, 9.0) == 0  # past the target: the target
 
 
 def test_routes_follow_the_visited_cells_not_the_straight_line():
