@@ -149,7 +149,8 @@ class HierarchicalCollector(Collector):
     HACx: with probability ``tau`` an episode's top level acts with pi_e; with
     ``explore_return`` its subgoals first route back to a rarely visited cell
     (:class:`~hacx_torchrl.frontier.FrontierReturn`, this project's option), pi_e acting from
-    where that return ends.
+    where that return ends; with ``goal_return`` too pi_g's training episodes first route to the
+    end goal's cell, once a training episode visited it.
 
     Test mode (``exploration_type=ExplorationType.DETERMINISTIC``, or
     :meth:`evaluate`): greedy everywhere, no transitions, the top level unlimited in
@@ -167,7 +168,7 @@ class HierarchicalCollector(Collector):
       ``"steps"``, ``"flips"``, ``"explore"`` (pi_e drove the top level), ``"episode"``; with
       ``explore_return`` also ``"return_distance"`` (m of planned path to the drawn cell),
       ``"return_gap"`` (m of it left when pi_e took over: 0 arrived) and ``"return_steps"``
-      (actions it took), NaN / 0 in episodes without a return;
+      (actions it took), NaN / 0 in episodes without a return (``goal_return``: pi_g's the same);
     - ``"visited"``: one row per state of each episode, the initial one included:
       ``"achieved_goal"`` (end-goal projection) and ``"episode"``;
     - ``("collector", "traj_ids")``: the episode id of every primitive action, so
@@ -252,6 +253,7 @@ class HierarchicalCollector(Collector):
             self.frontier = FrontierReturn(cell=cfg.return_cell, lookahead=cfg.explore_return, patience=cfg.return_patience,
                                            rest_dims=[j for j, n in enumerate(names) if n.startswith("v")])
             self._sub_trace = np.empty((self.max_actions + 1, spec.subgoal.dim))
+        self.goal_return = cfg.goal_return  # ... and so do pi_g's, to the goal's cell once visited
 
     @property
     def test_mode(self) -> bool:
@@ -410,7 +412,9 @@ class HierarchicalCollector(Collector):
             self._return = [np.nan, np.nan, 0]  # return_distance, return_gap, return_steps
             if self._explore and len(frontier):  # (never in test episodes)
                 self._return[0] = frontier.plan(self._trace[0], self._rng)
-                self._returning = self._return[0] > 0
+            elif self.goal_return and not test and (goal := frontier.visited_cell(self._end_goal)) is not None:
+                self._return[0] = frontier.plan(self._trace[0], self._rng, target=goal)  # pi_g: to the goal
+            self._returning = self._return[0] > 0
         self._run_level(k - 1, state, subgoal_test=False)
         n = self._steps + 1
         stats = dict(

@@ -32,6 +32,13 @@ RETURN_CELL = 1.0
 # nothing, yet they reach the corridor's end (diagnose.py --waypoints, docs/results.md "pi_e's
 # return step"); one level-2 attempt is at most 1,000 actions there.
 RETURN_PATIENCE = 500
+# pi_g's return to the goal (HierarchyConfig.goal_return; needs explore_return's graph): once a
+# training episode has visited the end goal's cell, pi_g's training episodes route there the
+# same way, so that the top level's rows under the task's own goal include routes that reach it.
+# Why an option: with the return HACx's training episodes came within 1 m of the spiral's goal
+# 32-59 times by 600-1,000 episodes, yet its greedy test never did: under that fixed goal the top
+# critic is -H for every subgoal (docs/results.md, "What the top critic ranks"). False: the paper's pi_g.
+GOAL_RETURN = False
 HIDDEN = (64, 64, 64)  # HAC: 3 x 64 ReLU
 GAMMA = 0.98  # HAC
 CHAC_ETA = 0.5  # CHAC: weight of the extrinsic reward

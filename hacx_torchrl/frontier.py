@@ -141,9 +141,13 @@ class FrontierReturn:
         """Each cell's weight as a return target: Go-Explore's ``1 / sqrt(1 + visits)``."""
         return 1.0 / np.sqrt(1.0 + self._counts)
 
+    def visited_cell(self, xy: np.ndarray) -> int | None:
+        """The id of ``xy``'s cell, or ``None`` where no recorded state lay in it."""
+        return self._index.get(tuple(np.floor(np.asarray(xy[:2], dtype=np.float64) / self.cell).astype(np.int64).tolist()))
+
     def _cell_of(self, xy: np.ndarray) -> int:
         """The cell of ``xy``, or the nearest recorded one (a state recorded nowhere yet)."""
-        c = self._index.get(tuple(np.floor(np.asarray(xy[:2], dtype=np.float64) / self.cell).astype(np.int64).tolist()))
+        c = self.visited_cell(xy)
         if c is not None:
             return c
         return int(np.linalg.norm(self._centres - np.asarray(xy[:2]), axis=1).argmin())
@@ -151,7 +155,7 @@ class FrontierReturn:
     # ----- one return -----
     def plan(self, xy: np.ndarray, rng: np.random.Generator, *, target: int | None = None) -> float:
         """Draw a target (or take cell ``target``) reachable from ``xy``'s cell; return the planned
-        distance to it (m; ``0.0``: nothing to return to)."""
+        distance to it (m; ``0.0``: nothing to return to, or no recorded way to ``target``)."""
         self._distance, self._target = None, -1
         if not len(self):
             return 0.0
@@ -167,6 +171,9 @@ class FrontierReturn:
         self._distance, self._next, _ = shortest_paths(self._neighbours, self._target)
         self._remaining = self._best = float(self._distance[start])
         self._best_step = 0
+        if not np.isfinite(self._remaining):
+            self._distance, self._target = None, -1
+            return 0.0
         return self._remaining
 
     def subgoal(self, xy: np.ndarray, steps: int) -> np.ndarray | None:

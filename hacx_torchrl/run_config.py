@@ -153,6 +153,9 @@ class RunConfig:
                                    "with Go-Explore's weight 1/sqrt(1 + visits), the top level's subgoals this many m "
                                    "of path ahead over the visited cells' graph; pi_e acts from where the return ends "
                                    "(0: off, the paper's)", low=0.0)
+    goal_return: str = _field("on" if D.GOAL_RETURN else "off", "with --explore-return, pi_g's training episodes "
+                              "first route the same way to the end goal's cell once one was visited (off: the "
+                              "paper's pi_g)", choices=("off", "on"))
     collect: str = _field(D.COLLECT, "serial (HAC's: collect an episode, then learn from it) or ahead (the next "
                           "episode is collected in a second process while this one's updates run, with the actors "
                           "from before them: a one-episode policy lag, for a second core)", choices=D.COLLECTS)
@@ -192,6 +195,8 @@ class RunConfig:
         if self.explore_return and (PRESETS[self.method].get("exploration") != "top" or levels == 1):
             raise ConfigError("explore_return", f"applies to --method hacx (pi_e above other levels), got --method "
                                                 f"{self.method} with {levels} level(s)")
+        if self.goal_return == "on" and not self.explore_return:
+            raise ConfigError("goal_return", "on needs --explore-return > 0 (the graph of visited cells it routes over)")
         if self.explore_return and self.collect != "serial":
             raise ConfigError("explore_return", f"needs --collect serial (the graph of visited cells lives in the "
                                                 f"collector), got --collect {self.collect}")

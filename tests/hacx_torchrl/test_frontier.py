@@ -157,3 +157,44 @@ def test_explore_return_is_refused_without_pi_e():
         preset("hac", levels=2, explore_return=5.0)
     with pytest.raises(ValueError, match="explore_return must be"):
         preset("hacx", levels=2, explore_return=-1.0)
+
+
+# Start and goal on one row with a wall between them: the straight line is blocked, the way round is
+# down two rows, across and up (about 13 m). ROUND: that way over 1 m cell centres, ending in every
+# cell the goal may be drawn in ([3.5, 4.5] x [1.5, 2.5]).
+WALLED = "cell: 2\n#######\n#S.#.G#\n#.....#\n#######"
+ROUND = np.array([[-3.5, y] for y in (2.5, 1.5, 0.5)] + [[x, -0.5] for x in np.arange(-3.5, 4.0)]
+                 + [[3.5, y] for y in (0.5, 1.5, 2.5)] + [[4.5, 2.5], [4.5, 1.5]])
+
+
+def _walled_collector(goal_return: bool, route_to: int = len(ROUND)):
+    """pi_g's scripted top level proposes the end goal itself (into the wall); the graph holds
+    ``ROUND[:route_to]``."""
+    env = GoalEnv(hacx_envs.make_task("point", WALLED, random=0, speed=0.2, max_actions=600))
+    agent = Hierarchy(preset("hacx", levels=2, horizon=[40, 12], tau=0.0, explore_return=2.0, goal_return=goal_return,
+                             noise=0.0, random_action_prob=0.0, subgoal_test_prob=0.0), env.hierarchy_spec)
+    seek = lambda obs, goal: np.clip(goal[:2] - obs[:2] - 0.5 * obs[2:4], -1.0, 1.0)  # noqa: E731
+    to_goal = lambda obs, goal: goal[:2].copy()  # noqa: E731
+    col = HierarchicalCollector(env, agent, frames_per_batch=1, max_frames_per_traj=600)
+    col.set_actors(([seek, to_goal], lambda obs, goal: obs[:2].copy()))
+    col.frontier.record(ROUND[:route_to], ROUND[:route_to])
+    return col
+
+
+def test_goal_return_routes_pi_gs_training_episodes_round_the_wall_to_the_visited_goal():
+    col = _walled_collector(goal_return=True)
+    ep = col.rollout()["episodes"]
+    assert not bool(ep["explore"][0])  # pi_g's episode
+    assert float(ep["return_distance"][0]) == 13.0  # 13 cells round the wall
+    assert bool(ep["success"][0]) and float(ep["return_gap"][0]) <= 1.0  # the goal reached within a cell of the end
+    assert not bool(col.evaluate(1)["success"][0])  # test episodes never route: into the wall
+    plain = _walled_collector(goal_return=False).rollout()["episodes"]
+    assert np.isnan(float(plain["return_distance"][0])) and not bool(plain["success"][0])
+    # no return before a training episode has visited the goal's cell
+    half = _walled_collector(goal_return=True, route_to=10).rollout()["episodes"]
+    assert np.isnan(float(half["return_distance"][0])) and not bool(half["success"][0])
+
+
+def test_goal_return_needs_the_explore_returns_graph():
+    with pytest.raises(ValueError, match="goal_return must be a bool, True only with explore_return > 0"):
+        preset("hacx", levels=2, goal_return=True)

@@ -60,6 +60,8 @@ TRAINING_CASES = [
     *[([f"--explore-return={v}"], "--explore-return must be >= 0 (a finite number)") for v in ("nan", "inf", "-1")],
     (["--method", "hac", "--explore-return", "20"], "--explore-return applies to --method hacx"),
     (["--explore-return", "20", "--collect", "ahead"], "--explore-return needs --collect serial"),
+    (["--goal-return", "on"], "--goal-return on needs --explore-return > 0"),
+    (["--goal-return", "yes"], "--goal-return: invalid choice: 'yes' (choose from 'off', 'on')"),
     *[([f"--preact-l2={v}"], "--preact-l2 must be >= 0 (a finite number)") for v in ("nan", "inf", "-0.1")],
     *[([f"--target-margin={v}"], "--target-margin must be in [0, 0.5] (a finite number)") for v in ("nan", "-0.1", "0.6")],
     *[([f"--explore-new-share={v}"], "--explore-new-share must be in [0, 1] (a finite number)") for v in ("nan", "1.5", "-0.1")],
