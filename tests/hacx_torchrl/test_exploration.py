@@ -70,8 +70,12 @@ def test_pi_e_proposes_subgoals_on_the_rnd_new_side(tmp_path):
     at a CI-sized budget. Measured on the small slow-point maze (``recipes/maze.py --layout
     recipes/mazes/small_maze.txt --walker point --point-speed 0.2 --levels 3 --episodes 50``,
     30 pre-training episodes, 794 actions per episode, ~1 minute per run unloaded), visited
-    1 m cells after 50 episodes, HAC / HACx: seed 0 53 / 18, seed 1 26 / 37. It needs a
-    benchmark-sized run (several seeds, hundreds of episodes; issue 15 item 2).
+    1 m cells after 50 episodes, HAC / HACx: seed 0 53 / 18, seed 1 26 / 37; with pi_e's return
+    (``--explore-return 3``, batch 256) seed 0 48 / 30. On the slow-point spiral, where the
+    return makes HACx cover the maze, HACx+return leads HAC at 200 episodes on 3 of 3 seeds
+    (1,023 / 1,148 / 1,118 against 506 / 899 / 909 cells) but not at 100 (519 / 851 / 474
+    against 423 / 628 / 604): ~8 minutes per run. It needs a benchmark-sized run (several seeds,
+    hundreds of episodes; issue 15 item 2).
     """
     torch.set_num_threads(1)
     left_known, right_known = _pi_e_mean_x(-1.0, tmp_path), _pi_e_mean_x(+1.0, tmp_path)
