@@ -233,16 +233,18 @@ class HierarchicalCollector(Collector):
         # penalty_goals="also-subgoal": where a missed subgoal sits in level i's goal space (all of
         # it below the top; the end goal's coordinates of it on the top level)
         self.penalty_subgoal = cfg.penalty_goals == "also-subgoal" and k > 1
+        sub, end = spec.subgoal, spec.end_goal
+        if end.names and set(end.names) <= set(sub.names):
+            self._end_in_sub = np.array([sub.names.index(n) for n in end.names])
+        elif not end.names and not sub.names and end.dim == sub.dim:
+            self._end_in_sub = slice(None)  # unnamed spaces: the same coordinates
+        else:
+            self._end_in_sub = None
         if self.penalty_subgoal:
-            sub, end = spec.subgoal, spec.end_goal
-            if end.names and set(end.names) <= set(sub.names):
-                top = np.array([sub.names.index(n) for n in end.names])
-            elif not end.names and not sub.names and end.dim == sub.dim:
-                top = slice(None)  # unnamed spaces: the same coordinates
-            else:
+            if self._end_in_sub is None:
                 raise ValueError(f"HierarchicalCollector: penalty_goals='also-subgoal' needs the end goal's coordinates "
                                  f"{end.names or end.dim} among the subgoal's {sub.names or sub.dim}")
-            self._goal_of_subgoal = [slice(None)] * (k - 1) + [top]
+            self._goal_of_subgoal = [slice(None)] * (k - 1) + [self._end_in_sub]
         obs_dim = spec.state_dim
         self._stores = [_TransitionStore(obs_dim, lvl.goal_dim, lvl.action_dim) for lvl in levels]
         self._seqs = [_Sequence(obs_dim, lvl.goal_dim, lvl.action_dim, lvl.horizon) for lvl in levels]
@@ -251,7 +253,8 @@ class HierarchicalCollector(Collector):
         if cfg.explore_return:
             names = spec.subgoal.names or ()
             self.frontier = FrontierReturn(cell=cfg.return_cell, lookahead=cfg.explore_return, patience=cfg.return_patience,
-                                           rest_dims=[j for j, n in enumerate(names) if n.startswith("v")])
+                                           rest_dims=[j for j, n in enumerate(names) if n.startswith("v")],
+                                           shrink=cfg.return_shrink)
             self._sub_trace = np.empty((self.max_actions + 1, spec.subgoal.dim))
         self.goal_return = cfg.goal_return  # ... and so do pi_g's, to the goal's cell once visited
 
@@ -413,7 +416,11 @@ class HierarchicalCollector(Collector):
             if self._explore and len(frontier):  # (never in test episodes)
                 self._return[0] = frontier.plan(self._trace[0], self._rng)
             elif self.goal_return and not test and (goal := frontier.visited_cell(self._end_goal)) is not None:
-                self._return[0] = frontier.plan(self._trace[0], self._rng, target=goal)  # pi_g: to the goal
+                final = None  # pi_g: to the goal's cell, the end goal itself the last subgoal
+                if self._end_in_sub is not None:
+                    final = frontier.rest(goal)
+                    final[self._end_in_sub] = self._end_goal
+                self._return[0] = frontier.plan(self._trace[0], self._rng, target=goal, final=final)
             self._returning = self._return[0] > 0
         self._run_level(k - 1, state, subgoal_test=False)
         n = self._steps + 1
@@ -445,7 +452,9 @@ class HierarchicalCollector(Collector):
             if subgoal is not None:  # on the way back: the route's subgoal, untested, no noise
                 return np.clip(subgoal, *action_box(state, self.low[i], self.high[i], self.box[i])), False
             self._end_return()
-        elif self._returning:  # the levels below follow the return greedily: its exploration is pi_e's, after
+        elif self._returning and not self.frontier.final_stretch:
+            # the levels below follow the return greedily: its exploration is pi_e's, after; on a goal
+            # return's last stretch they explore as in training (greedy, level 0 can stall at the goal)
             return self._actors[i](state, goal), False
         if self._explore and i == self.k - 1:
             actor, goal = self._explorer, None  # pi_e(s): no goal input

@@ -32,6 +32,15 @@ RETURN_CELL = 1.0
 # nothing, yet they reach the corridor's end (diagnose.py --waypoints, docs/results.md "pi_e's
 # return step"); one level-2 attempt is at most 1,000 actions there.
 RETURN_PATIENCE = 500
+# Halve the return's lookahead after an attempt that gains no cell (HierarchyConfig.return_shrink).
+# Why an option: the levels below head straight for a subgoal, and the state 10 m of path ahead of
+# the spiral's start lies behind a wall; in some phases of training (HACx+return seed 4, episodes
+# 350-399 and 470-502) every return failed on that first hop. From that seed's 500-episode
+# checkpoint, 6 returns each, patience 2,500: goal returns arrived 1 of 6 with the fixed lookahead,
+# 4 of 6 (the other 2 within 3 m) with the halving; pi_e's 2 and 6 of 6. With patience 500 both
+# gave 0 of 6: one failed level-2 attempt (1,000 actions) outlasts it. False: the rule of the
+# committed --explore-return runs.
+RETURN_SHRINK = False
 # pi_g's return to the goal (HierarchyConfig.goal_return; needs explore_return's graph): once a
 # training episode has visited the end goal's cell, pi_g's training episodes route there the
 # same way, so that the top level's rows under the task's own goal include routes that reach it.

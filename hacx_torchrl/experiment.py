@@ -159,7 +159,8 @@ def build_run(config: RunConfig, run_dir: str, *, progress: bool = True, device:
                  "goal_input": config.goal_input, "subgoal_range": config.subgoal_range,
                  "penalty_goals": config.penalty_goals, "critic_heads": config.critic_heads,
                  "policy_search": config.policy_search, "search_target": config.search_target,
-                 "explore_return": config.explore_return, "goal_return": config.goal_return == "on"}
+                 "explore_return": config.explore_return, "goal_return": config.goal_return == "on",
+                 "return_patience": config.return_patience, "return_shrink": config.return_shrink == "on"}
     if config.noise is not None:
         overrides["noise"] = config.noise[0] if len(config.noise) == 1 else list(config.noise)
     if config.random_action_prob is not None:

@@ -63,6 +63,10 @@ class FrontierReturn:
         lookahead: each proposed subgoal lies about this many m of planned path ahead.
         patience: actions without a cell gained after which the return gives up.
         rest_dims: subgoal coordinates set to 0 in the proposed subgoals (velocities: arrive at rest).
+        shrink: after an attempt that gained less than a cell, the next subgoal lies half as far
+            ahead (down to one cell), and ``lookahead`` again after one that gained: the levels
+            below head straight for their subgoal, and the state ``lookahead`` m of path ahead may
+            lie behind a wall (``False``: always ``lookahead``).
 
     :meth:`record` adds one episode's states: their end-goal positions ``[n, 2]`` (consecutive,
     so that the cells they cross are joined) and their subgoal projections ``[n, d]`` (a cell
@@ -70,6 +74,9 @@ class FrontierReturn:
     the planned distance to it; :meth:`subgoal` then gives the next subgoal, or ``None`` once
     the return is over: the target's cell reached, or ``patience`` actions since the planned
     distance last shrank by a cell (attempts of the levels below often gain nothing, then a lot).
+    ``plan(..., final=g)`` makes ``g`` the last subgoal (e.g. the end goal, in subgoal space): it
+    is proposed from where the target lies within the lookahead (``final_stretch`` turns True),
+    and the return does not end in the target's cell (only by patience, or with the episode).
 
     >>> f = FrontierReturn(cell=1.0, lookahead=2.0, patience=100)
     >>> xy = np.array([[0.5, 0.5], [1.5, 0.5], [2.5, 0.5], [3.5, 0.5]])
@@ -84,13 +91,14 @@ class FrontierReturn:
     True
     """
 
-    def __init__(self, *, cell: float, lookahead: float, patience: int, rest_dims: Sequence[int] = ()) -> None:
+    def __init__(self, *, cell: float, lookahead: float, patience: int, rest_dims: Sequence[int] = (),
+                 shrink: bool = False) -> None:
         if not (np.isfinite(cell) and cell > 0) or not (np.isfinite(lookahead) and lookahead > 0):
             raise ValueError(f"FrontierReturn: cell and lookahead must be finite numbers > 0, got {cell}, {lookahead}")
         if not (isinstance(patience, (int, np.integer)) and patience >= 1):
             raise ValueError(f"FrontierReturn: patience must be an int >= 1 (actions), got {patience!r}")
         self.cell, self.lookahead, self.patience = float(cell), float(lookahead), int(patience)
-        self.rest_dims = list(rest_dims)
+        self.rest_dims, self.shrink = list(rest_dims), bool(shrink)
         self._index: dict[tuple[int, int], int] = {}
         self._keys: list[tuple[int, int]] = []
         self._neighbours: list[dict[int, float]] = []  # neighbour -> centre distance (m)
@@ -99,6 +107,9 @@ class FrontierReturn:
         self._rest: np.ndarray | None = None  # [n_cells, d]: the subgoal each cell proposes
         self._distance = self._next = None  # the current route: distance to the target, next hop
         self._target, self._remaining, self._best, self._best_step = -1, np.inf, np.inf, 0
+        self._final: np.ndarray | None = None
+        self.final_stretch = False  # the last subgoal was ``final``
+        self._look, self._last = self.lookahead, np.inf  # shrink: this attempt's lookahead, the last remaining
 
     def __len__(self) -> int:
         return len(self._keys)
@@ -141,6 +152,10 @@ class FrontierReturn:
         """Each cell's weight as a return target: Go-Explore's ``1 / sqrt(1 + visits)``."""
         return 1.0 / np.sqrt(1.0 + self._counts)
 
+    def rest(self, c: int) -> np.ndarray:
+        """The subgoal cell ``c`` proposes: its first recorded state, at rest (a copy)."""
+        return self._rest[c].copy()
+
     def visited_cell(self, xy: np.ndarray) -> int | None:
         """The id of ``xy``'s cell, or ``None`` where no recorded state lay in it."""
         return self._index.get(tuple(np.floor(np.asarray(xy[:2], dtype=np.float64) / self.cell).astype(np.int64).tolist()))
@@ -153,7 +168,8 @@ class FrontierReturn:
         return int(np.linalg.norm(self._centres - np.asarray(xy[:2]), axis=1).argmin())
 
     # ----- one return -----
-    def plan(self, xy: np.ndarray, rng: np.random.Generator, *, target: int | None = None) -> float:
+    def plan(self, xy: np.ndarray, rng: np.random.Generator, *, target: int | None = None,
+             final: np.ndarray | None = None) -> float:
         """Draw a target (or take cell ``target``) reachable from ``xy``'s cell; return the planned
         distance to it (m; ``0.0``: nothing to return to, or no recorded way to ``target``)."""
         self._distance, self._target = None, -1
@@ -170,7 +186,9 @@ class FrontierReturn:
         self._target = int(target)
         self._distance, self._next, _ = shortest_paths(self._neighbours, self._target)
         self._remaining = self._best = float(self._distance[start])
-        self._best_step = 0
+        self._best_step, self._look, self._last = 0, self.lookahead, np.inf
+        self._final = None if final is None else np.array(final, dtype=np.float64)
+        self.final_stretch = False
         if not np.isfinite(self._remaining):
             self._distance, self._target = None, -1
             return 0.0
@@ -185,10 +203,19 @@ class FrontierReturn:
         self._remaining = remaining = float(self._distance[c])
         if remaining <= self._best - self.cell + 1e-9:  # a new best by at least a cell
             self._best, self._best_step = remaining, steps
-        if c == self._target or not np.isfinite(remaining) or steps - self._best_step > self.patience:
+        if self.shrink:  # the last attempt gained a cell: full lookahead; else half the last one
+            gained = remaining <= self._last - self.cell + 1e-9
+            self._look = self.lookahead if gained else max(self.cell, self._look / 2)
+            self._last = remaining
+        arrived = c == self._target and self._final is None
+        if arrived or not np.isfinite(remaining) or steps - self._best_step > self.patience:
             self._distance = None  # arrived, cut off, or no cell gained in `patience` actions
             return None
-        return self._rest[walk_ahead(self._distance, self._next, c, self._target, self.lookahead)].copy()
+        ahead = walk_ahead(self._distance, self._next, c, self._target, self._look)
+        if ahead == self._target and self._final is not None:
+            self.final_stretch = True
+            return self._final.copy()
+        return self.rest(ahead)
 
     @property
     def remaining(self) -> float:

@@ -49,6 +49,9 @@ class HierarchyConfig:
         return_cell: cell size (m) of that graph.
         return_patience: actions without a cell of planned path gained after which the return
             gives up and pi_e acts.
+        return_shrink: the return's next subgoal lies half as far ahead after an attempt that
+            gained less than a cell (down to ``return_cell``), ``explore_return`` m again after one
+            that gained.
         goal_return: with ``explore_return``, pi_g's training episodes too first route over that
             graph, to the end goal's cell once one was visited, and pi_g acts from there (test
             episodes never route; this project's option).
@@ -104,6 +107,7 @@ class HierarchyConfig:
     explore_return: float = D.EXPLORE_RETURN
     return_cell: float = D.RETURN_CELL
     return_patience: int = D.RETURN_PATIENCE
+    return_shrink: bool = D.RETURN_SHRINK
     goal_return: bool = D.GOAL_RETURN
     explore_critic: str = D.EXPLORE_CRITIC
     input_scale: str = D.INPUT_SCALE
@@ -161,6 +165,8 @@ class HierarchyConfig:
         if self.explore_return and (kinds[-1] != "rnd" or self.levels < 2):
             raise ValueError(f"HierarchyConfig.explore_return applies to a hierarchy with pi_e on its top level "
                              f"(exploration 'rnd', levels > 1), got {kinds} ({self.levels} levels)")
+        if not isinstance(self.return_shrink, bool):
+            raise ValueError(f"HierarchyConfig.return_shrink must be a bool, got {self.return_shrink!r}")
         if not isinstance(self.goal_return, bool) or (self.goal_return and not self.explore_return):
             raise ValueError(f"HierarchyConfig.goal_return must be a bool, True only with explore_return > 0 (the "
                              f"graph it routes over), got {self.goal_return!r} with explore_return {self.explore_return!r}")

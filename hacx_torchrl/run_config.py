@@ -153,6 +153,11 @@ class RunConfig:
                                    "with Go-Explore's weight 1/sqrt(1 + visits), the top level's subgoals this many m "
                                    "of path ahead over the visited cells' graph; pi_e acts from where the return ends "
                                    "(0: off, the paper's)", low=0.0)
+    return_patience: int = _field(D.RETURN_PATIENCE, "with --explore-return, actions without a cell of planned path "
+                                  "gained after which a return gives up", low=1)
+    return_shrink: str = _field("on" if D.RETURN_SHRINK else "off", "with --explore-return, halve the return's "
+                                "lookahead after an attempt that gains no cell (down to one cell; off: always the "
+                                "full lookahead)", choices=("off", "on"))
     goal_return: str = _field("on" if D.GOAL_RETURN else "off", "with --explore-return, pi_g's training episodes "
                               "first route the same way to the end goal's cell once one was visited (off: the "
                               "paper's pi_g)", choices=("off", "on"))
@@ -195,6 +200,10 @@ class RunConfig:
         if self.explore_return and (PRESETS[self.method].get("exploration") != "top" or levels == 1):
             raise ConfigError("explore_return", f"applies to --method hacx (pi_e above other levels), got --method "
                                                 f"{self.method} with {levels} level(s)")
+        if not self.explore_return:
+            for name, default in (("return_patience", D.RETURN_PATIENCE), ("return_shrink", "off")):
+                if getattr(self, name) != default:
+                    raise ConfigError(name, "applies with --explore-return > 0 only")
         if self.goal_return == "on" and not self.explore_return:
             raise ConfigError("goal_return", "on needs --explore-return > 0 (the graph of visited cells it routes over)")
         if self.explore_return and self.collect != "serial":

@@ -31,6 +31,7 @@
 #   bash recipes/run_results.sh slow-spiral-h40-return  # slow-spiral-h40-current, HACx with pi_e's return step (--explore-return 20)
 #   bash recipes/run_results.sh slow-spiral-h40-return10  # ... with the return's subgoals 10 m ahead
 #   bash recipes/run_results.sh slow-spiral-h40-goal-return  # ... and pi_g's episodes routed to the visited goal
+#                                                            #   (--goal-return on --return-shrink on --return-patience 2500)
 #   bash recipes/run_results.sh slow-spiral-h40-twin  # slow-spiral-h40-current with --critic-heads 2 (TD3's min of two critics)
 #   bash recipes/run_results.sh slow-spiral-h40-twin-search  # slow-spiral-h40-twin with --actor-search 32
 #   bash recipes/run_results.sh slow-spiral-h40-twin-policy-search  # slow-spiral-h40-twin, the top acting by --policy-search 256

@@ -52,6 +52,33 @@ def test_the_return_gives_up_after_patience_actions_without_a_cell_gained():
         FrontierReturn(cell=1.0, lookahead=1.0, patience=0)
 
 
+def test_shrink_halves_the_lookahead_after_an_attempt_without_a_cell_gained():
+    f = FrontierReturn(cell=1.0, lookahead=4.0, patience=100, shrink=True)
+    f.record(U, U)
+    f.plan(U[0], np.random.default_rng(0), target=6)
+    assert f.subgoal(U[0], 0).tolist() == [2.5, 2.5]  # 4 cells along the U
+    assert f.subgoal(U[0] + 0.2, 10).tolist() == [0.5, 2.5]  # nothing gained: 2 cells
+    assert f.subgoal(U[0] + 0.3, 20).tolist() == [0.5, 1.5]  # 1 cell
+    assert f.subgoal(U[0] + 0.1, 30).tolist() == [0.5, 1.5]  # never below one cell
+    assert f.subgoal(U[1], 40).tolist() == [2.5, 1.5]  # a cell gained: 4 cells again
+    fixed = FrontierReturn(cell=1.0, lookahead=4.0, patience=100)
+    fixed.record(U, U)
+    fixed.plan(U[0], np.random.default_rng(0), target=6)
+    assert [fixed.subgoal(U[0], t).tolist() for t in (0, 10)] == [[2.5, 2.5]] * 2
+
+
+def test_a_final_subgoal_replaces_the_targets_own_and_the_return_goes_on_there():
+    f = FrontierReturn(cell=1.0, lookahead=2.0, patience=100)
+    f.record(U, U)
+    f.plan(U[0], np.random.default_rng(0), target=6, final=np.array([2.7, 0.2]))
+    assert f.subgoal(U[0], 0).tolist() == [0.5, 2.5] and not f.final_stretch
+    assert f.subgoal(U[4], 10).tolist() == [2.7, 0.2] and f.final_stretch  # the target within 2 m: the final
+    assert f.subgoal(U[6], 20).tolist() == [2.7, 0.2]  # in the target's cell: still the final, not over
+    assert f.subgoal(U[6], 121) is None  # until patience
+    f.plan(U[0], np.random.default_rng(0), target=6)
+    assert not f.final_stretch and f.subgoal(U[6], 0) is None  # without a final: over in the target's cell
+
+
 def test_targets_are_drawn_by_count_weight_among_the_cells_reachable_from_the_start():
     f = FrontierReturn(cell=1.0, lookahead=2.0, patience=100)
     # cell (0, 0) visited 3 times, (1, 0) once, (2, 0) twice, then an episode elsewhere: (5, 5)-(6, 5)
@@ -167,13 +194,19 @@ ROUND = np.array([[-3.5, y] for y in (2.5, 1.5, 0.5)] + [[x, -0.5] for x in np.a
                  + [[3.5, y] for y in (0.5, 1.5, 2.5)] + [[4.5, 2.5], [4.5, 1.5]])
 
 
-def _walled_collector(goal_return: bool, route_to: int = len(ROUND)):
+def _walled_collector(goal_return: bool, route_to: int = len(ROUND), random_action_prob: float = 0.0, calls=None):
     """pi_g's scripted top level proposes the end goal itself (into the wall); the graph holds
-    ``ROUND[:route_to]``."""
+    ``ROUND[:route_to]``; ``calls`` collects the states level 0's actor is called in."""
     env = GoalEnv(hacx_envs.make_task("point", WALLED, random=0, speed=0.2, max_actions=600))
     agent = Hierarchy(preset("hacx", levels=2, horizon=[40, 12], tau=0.0, explore_return=2.0, goal_return=goal_return,
-                             noise=0.0, random_action_prob=0.0, subgoal_test_prob=0.0), env.hierarchy_spec)
-    seek = lambda obs, goal: np.clip(goal[:2] - obs[:2] - 0.5 * obs[2:4], -1.0, 1.0)  # noqa: E731
+                             noise=0.0, random_action_prob=random_action_prob, subgoal_test_prob=0.0),
+                      env.hierarchy_spec)
+    calls = [] if calls is None else calls
+
+    def seek(obs, goal):
+        calls.append(obs[:2].copy())
+        return np.clip(goal[:2] - obs[:2] - 0.5 * obs[2:4], -1.0, 1.0)
+
     to_goal = lambda obs, goal: goal[:2].copy()  # noqa: E731
     col = HierarchicalCollector(env, agent, frames_per_batch=1, max_frames_per_traj=600)
     col.set_actors(([seek, to_goal], lambda obs, goal: obs[:2].copy()))
@@ -193,6 +226,17 @@ def test_goal_return_routes_pi_gs_training_episodes_round_the_wall_to_the_visite
     # no return before a training episode has visited the goal's cell
     half = _walled_collector(goal_return=True, route_to=10).rollout()["episodes"]
     assert np.isnan(float(half["return_distance"][0])) and not bool(half["success"][0])
+
+
+def test_the_levels_below_follow_a_goal_return_greedily_then_explore_on_its_last_stretch():
+    calls = []
+    col = _walled_collector(goal_return=True, random_action_prob=1.0, calls=calls)
+    ep = col.rollout()["episodes"]
+    assert col.frontier.final_stretch  # the end goal became the subgoal ...
+    # ... and from there level 0 acted at random (its actor no longer called), before that greedily
+    assert 0 < len(calls) < int(ep["steps"][0])
+    goal_lo = col.goal_env.base_env.task.layout.goal.low
+    assert np.linalg.norm(calls[-1] - goal_lo) < 4.0  # the greedy route got to the last stretch
 
 
 def test_goal_return_needs_the_explore_returns_graph():

@@ -181,9 +181,12 @@ def test_noise_random_and_pretrain_flags_reach_the_run(tmp_path):
     assert (frontier.lookahead, frontier.cell, frontier.patience) == (10.0, D.RETURN_CELL, D.RETURN_PATIENCE)
     assert frontier.rest_dims == []  # the point's default subgoal: (x, y)
     assert not build_run(ret, str(tmp_path / "return")).collector.goal_return  # the paper's pi_g, by default
-    [goal] = configs_from_args(parser, parser.parse_args(["--walker", "point", "--explore-return", "10",
-                                                          "--goal-return", "on"]), "reacher")
-    assert build_run(goal, str(tmp_path / "goal")).collector.goal_return
+    assert not frontier.shrink  # the committed return runs' rule
+    [goal] = configs_from_args(parser, parser.parse_args(["--walker", "point", "--explore-return", "10", "--goal-return",
+                                                          "on", "--return-shrink", "on", "--return-patience", "2500"]),
+                               "reacher")
+    col = build_run(goal, str(tmp_path / "goal")).collector
+    assert col.goal_return and col.frontier.shrink and col.frontier.patience == 2500
     assert build_run(defaults, str(tmp_path / "default")).learners[0].loss.action_l2 == D.ACTION_L2 == 0.0  # HAC's
     assert build_run(defaults, str(tmp_path / "default")).learners[1].loss.preact_l2 == D.PREACT_L2 == 0.0  # HAC's
     assert build_run(defaults, str(tmp_path / "default")).learners[1].loss.target_margin == D.TARGET_MARGIN == 0.0
