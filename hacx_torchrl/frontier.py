@@ -132,11 +132,10 @@ class FrontierReturn:
                 new.append(j)
             ids[j] = c
         cells = ids[inverse.reshape(-1)]
-        if new:
-            self._centres = np.vstack([self._centres, (uniq[new] + 0.5) * self.cell])  # in the order of their ids
         self._counts = np.concatenate([self._counts, np.zeros(len(new), dtype=np.int64)])
         np.add.at(self._counts, cells, 1)
         if new:
+            self._centres = np.vstack([self._centres, (uniq[new] + 0.5) * self.cell])  # in the order of their ids
             rest = np.array(subgoals, dtype=np.float64)[first[new]]  # in the order of their ids
             rest[:, self.rest_dims] = 0.0
             self._rest = rest if self._rest is None else np.vstack([self._rest, rest])
@@ -176,8 +175,8 @@ class FrontierReturn:
         if not len(self):
             return 0.0
         start = self._cell_of(xy)
-        reach = shortest_paths(self._neighbours, start)[0]
-        if target is None:
+        if target is None:  # the graph is undirected: reachable from the start = reaching it
+            reach = shortest_paths(self._neighbours, start)[0]
             w = np.where(np.isfinite(reach), self.weights(), 0.0)
             w[start] = 0.0
             if w.sum() <= 0:

@@ -53,8 +53,9 @@ class HierarchyConfig:
             gained less than a cell (down to ``return_cell``), ``explore_return`` m again after one
             that gained.
         goal_return: with ``explore_return``, pi_g's training episodes too first route over that
-            graph, to the end goal's cell once one was visited, and pi_g acts from there (test
-            episodes never route; this project's option).
+            graph to the end goal's cell once one was visited, the end goal itself the last
+            subgoal, the levels below exploring on that last stretch (test episodes never route;
+            this project's option).
         explore_critic: pi_e's critic output, ``"sigmoid"`` (HAC's, the default) or
             ``"linear"`` (:class:`~hacx_torchrl.level.BoundedCritic`; this project's option).
         input_scale: the networks' inputs, ``"raw"`` (HAC's), ``"bounds"`` (coordinates

@@ -201,8 +201,9 @@ class RunConfig:
             raise ConfigError("explore_return", f"applies to --method hacx (pi_e above other levels), got --method "
                                                 f"{self.method} with {levels} level(s)")
         if not self.explore_return:
-            for name, default in (("return_patience", D.RETURN_PATIENCE), ("return_shrink", "off")):
-                if getattr(self, name) != default:
+            defaults = {f.name: f.default for f in dataclasses.fields(self)}
+            for name in ("return_patience", "return_shrink"):
+                if getattr(self, name) != defaults[name]:
                     raise ConfigError(name, "applies with --explore-return > 0 only")
         if self.goal_return == "on" and not self.explore_return:
             raise ConfigError("goal_return", "on needs --explore-return > 0 (the graph of visited cells it routes over)")
