@@ -108,6 +108,8 @@ def _buffers(trainer: Trainer) -> dict:
     out = {str(i): rb for i, rb in enumerate(trainer.buffers)}
     if trainer.explorer is not None:
         out["explore"] = trainer.explore_buffer
+    if trainer.route_buffer is not None:
+        out["route"] = trainer.route_buffer
     return out
 
 

@@ -171,6 +171,9 @@ class HierarchicalCollector(Collector):
       (actions it took), NaN / 0 in episodes without a return (``goal_return``: pi_g's the same);
     - ``"visited"``: one row per state of each episode, the initial one included:
       ``"achieved_goal"`` (end-goal projection) and ``"episode"``;
+    - ``"route"`` (with ``goal_return``, training batches): one row per top-level subgoal that a
+      goal return proposed: ``"observation"`` (the state), ``"goal"`` (the end goal), ``"action"``
+      (the route's subgoal) and ``"episode"``: what ``TrainerConfig.route_imitation`` imitates;
     - ``("collector", "traj_ids")``: the episode id of every primitive action, so
       torchrl's frame counts (``total_frames``) are primitive actions.
 
@@ -257,6 +260,8 @@ class HierarchicalCollector(Collector):
                                            shrink=cfg.return_shrink)
             self._sub_trace = np.empty((self.max_actions + 1, spec.subgoal.dim))
         self.goal_return = cfg.goal_return  # ... and so do pi_g's, to the goal's cell once visited
+        # a goal return's top-level proposals (state, end goal, subgoal): the batch's "route" rows
+        self._routes = _TransitionStore(obs_dim, levels[-1].goal_dim, levels[-1].action_dim, 64) if cfg.goal_return else None
 
     @property
     def test_mode(self) -> bool:
@@ -347,6 +352,7 @@ class HierarchicalCollector(Collector):
 
     # ----- the episode loop -----
     def _collect(self, frames: int, test: bool, num_episodes: int | None = None) -> TensorDict:
+        k = self.k
         self._actors, self._explorer = self._pinned if self._pinned is not None else self.agent.numpy_actors()
         episodes, visited, steps = [], [], 0
         while (num_episodes is None and (steps < frames or not episodes)) or (
@@ -384,6 +390,8 @@ class HierarchicalCollector(Collector):
         if not test:
             for i, store in enumerate(self._stores):
                 out[level_key(i)] = store.pop_tensordict(i)
+            if self._routes is not None:
+                out["route"] = self._routes.pop_tensordict(k - 1).select("observation", "goal", "action", "episode")
         out = TensorDict(out, batch_size=[])
         if self.worker_idx is not None:
             # In a worker process: one storage instead of ~50 tensors, each of which would
@@ -450,7 +458,10 @@ class HierarchicalCollector(Collector):
         if self._returning and i == self.k - 1:
             subgoal = self.frontier.subgoal(self._trace[self._steps], self._steps)
             if subgoal is not None:  # on the way back: the route's subgoal, untested, no noise
-                return np.clip(subgoal, *action_box(state, self.low[i], self.high[i], self.box[i])), False
+                subgoal = np.clip(subgoal, *action_box(state, self.low[i], self.high[i], self.box[i]))
+                if not self._explore:  # a goal return's proposal (trainer's route_imitation)
+                    self._routes.add(state, goal, subgoal, state, goal, 0.0, False, _HA, self._episode)
+                return subgoal, False
             self._end_return()
         elif self._returning and not self.frontier.final_stretch:
             # the levels below follow the return greedily: its exploration is pi_e's, after; on a goal

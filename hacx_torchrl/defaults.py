@@ -48,6 +48,9 @@ RETURN_SHRINK = False
 # 32-59 times by 600-1,000 episodes, yet its greedy test never did: under that fixed goal the top
 # critic is -H for every subgoal (docs/results.md, "What the top critic ranks"). False: the paper's pi_g.
 GOAL_RETURN = False
+# With GOAL_RETURN: the weight of pi_g's top actor imitating a goal return's subgoals
+# (TrainerConfig.route_imitation; squared distance in subgoal units). 0: off (the paper's DDPG actor).
+ROUTE_IMITATION = 0.0
 HIDDEN = (64, 64, 64)  # HAC: 3 x 64 ReLU
 GAMMA = 0.98  # HAC
 CHAC_ETA = 0.5  # CHAC: weight of the extrinsic reward

@@ -166,8 +166,9 @@ class HierarchyConfig:
         if self.explore_return and (kinds[-1] != "rnd" or self.levels < 2):
             raise ValueError(f"HierarchyConfig.explore_return applies to a hierarchy with pi_e on its top level "
                              f"(exploration 'rnd', levels > 1), got {kinds} ({self.levels} levels)")
-        if not isinstance(self.return_shrink, bool):
-            raise ValueError(f"HierarchyConfig.return_shrink must be a bool, got {self.return_shrink!r}")
+        if not isinstance(self.return_shrink, bool) or (self.return_shrink and not self.explore_return):
+            raise ValueError(f"HierarchyConfig.return_shrink must be a bool, True only with explore_return > 0 (the "
+                             f"return it shortens), got {self.return_shrink!r} with explore_return {self.explore_return!r}")
         if not isinstance(self.goal_return, bool) or (self.goal_return and not self.explore_return):
             raise ValueError(f"HierarchyConfig.goal_return must be a bool, True only with explore_return > 0 (the "
                              f"graph it routes over), got {self.goal_return!r} with explore_return {self.explore_return!r}")

@@ -161,6 +161,9 @@ class RunConfig:
     goal_return: str = _field("on" if D.GOAL_RETURN else "off", "with --explore-return, pi_g's training episodes "
                               "first route the same way to the end goal's cell once one was visited (off: the "
                               "paper's pi_g)", choices=("off", "on"))
+    route_imitation: float = _field(D.ROUTE_IMITATION, "with --goal-return on, the weight of pi_g's top actor "
+                                    "imitating the goal returns' subgoals (squared distance in m, added to its DDPG "
+                                    "loss; 0: off, the paper's actor)", low=0.0)
     collect: str = _field(D.COLLECT, "serial (HAC's: collect an episode, then learn from it) or ahead (the next "
                           "episode is collected in a second process while this one's updates run, with the actors "
                           "from before them: a one-episode policy lag, for a second core)", choices=D.COLLECTS)
@@ -207,6 +210,8 @@ class RunConfig:
                     raise ConfigError(name, "applies with --explore-return > 0 only")
         if self.goal_return == "on" and not self.explore_return:
             raise ConfigError("goal_return", "on needs --explore-return > 0 (the graph of visited cells it routes over)")
+        if self.route_imitation and self.goal_return != "on":
+            raise ConfigError("route_imitation", "> 0 needs --goal-return on (the routes it imitates)")
         if self.explore_return and self.collect != "serial":
             raise ConfigError("explore_return", f"needs --collect serial (the graph of visited cells lives in the "
                                                 f"collector), got --collect {self.collect}")

@@ -56,6 +56,13 @@ class TrainerConfig:
             towards its critic's best (:class:`~hacx_torchrl.HACLoss`'s ``actor_search``); HAC: 0
             (none). The top level only: its box is the widest, and n candidates cost n critic
             forwards per row (docs/algorithm.md).
+        route_imitation: with ``HierarchyConfig.goal_return``, the weight ``w`` of a behaviour-cloning
+            term added to the top level's pi_g actor loss (not pi_e's):
+            ``w * mean(|pi_g(s, g) - a|^2)`` (squared distance in the subgoal space's units) over
+            a batch of the goal returns' proposals (the collector's ``"route"`` rows, kept in
+            :attr:`route_buffer`); 0: off, the paper's DDPG actor. Why: under the task's fixed
+            goal the top critic rates untried subgoals far above the route's, so DDPG's actor
+            never follows the routes its own training episodes take (docs/results.md).
         min_buffer: a level learns only once its buffer holds more than this (HAC: 250).
         eval_every: training episodes between evaluations (HAC: 100).
         test_episodes: greedy test episodes per evaluation (the paper: 50; HAC: 100).
@@ -101,6 +108,7 @@ class TrainerConfig:
     preact_l2: float = D.PREACT_L2
     target_margin: float = D.TARGET_MARGIN
     actor_search: int = D.ACTOR_SEARCH
+    route_imitation: float = D.ROUTE_IMITATION
     min_buffer: int = D.MIN_BUFFER
     eval_every: int = D.EVAL_EVERY
     test_episodes: int = D.TEST_EPISODES
@@ -136,7 +144,7 @@ class TrainerConfig:
             v = getattr(self, name)
             if not _is_real(v) or not math.isfinite(v) or v <= 0:
                 bad(name, "a finite number > 0")
-        for name in ("action_l2", "preact_l2"):
+        for name in ("action_l2", "preact_l2", "route_imitation"):
             v = getattr(self, name)
             if not _is_real(v) or not math.isfinite(v) or v < 0:
                 bad(name, "a finite number >= 0")
@@ -197,7 +205,8 @@ class _Learner:
 
     def __init__(self, actor, critic, *, q_bound: float, gamma: float, lr: float, clip_target: bool,
                  action_l2: float = 0.0, action_bounds: tuple | None = None, preact_l2: float = 0.0,
-                 target_margin: float = 0.0, actor_search: int = 0, policy_search: int = 0) -> None:
+                 target_margin: float = 0.0, actor_search: int = 0, policy_search: int = 0,
+                 imitation: float = 0.0) -> None:
         self.loss = HACLoss(actor, critic, q_bound=q_bound, gamma=gamma, clip_target=clip_target,
                             action_l2=action_l2, action_bounds=action_bounds, preact_l2=preact_l2,
                             target_margin=target_margin, actor_search=actor_search, policy_search=policy_search)
@@ -210,6 +219,7 @@ class _Learner:
                                         ("next", "reward"), ("next", "no_bootstrap")]))
         self._gamma = float(gamma)
         self._low, self._high = self.loss.target_bounds
+        self.imitation = float(imitation)  # TrainerConfig.route_imitation (update_tensors' imitate=)
 
     def update(self, batch: TensorDictBase) -> dict[str, float]:
         # HAC: the critic first, then the actor against the updated critic.
@@ -229,9 +239,11 @@ class _Learner:
 
     METRICS = ("loss_value", "loss_actor", "q")
 
-    def update_tensors(self, b: dict) -> torch.Tensor:
+    def update_tensors(self, b: dict, imitate: tuple | None = None) -> torch.Tensor:
         """The update of :meth:`update` from a dict of tensors keyed like :attr:`keys`.
 
+        ``imitate``: ``(observation, goal, action)`` rows whose actions the actor also imitates, the
+        term ``imitation * mean(|actor(observation, goal) - action|^2)`` added to its loss.
         Returns ``[loss_value, loss_actor, q]`` as one detached tensor (no device sync).
         """
         inputs = [b[k] for k in self.actor_keys]
@@ -259,6 +271,9 @@ class _Learner:
             loss_actor = loss_actor + self.loss.action_l2 * self.loss.action_penalty(action)
         if self.loss.preact_l2:
             loss_actor = loss_actor + self.loss.preact_l2 * self.loss.preact_penalty(z)
+        if imitate is not None and self.imitation:
+            obs, goal, target = imitate
+            loss_actor = loss_actor + self.imitation * (self._actor(obs, goal) - target).pow(2).sum(-1).mean()
         self._step(self.actor_opt, self._actor_params, loss_actor)
         return torch.stack([loss_value.detach(), loss_actor.detach(), pred.detach().mean()])
 
@@ -344,10 +359,16 @@ class Trainer:
                      preact_l2=config.preact_l2, target_margin=config.target_margin,
                      actor_search=config.actor_search if i == len(hierarchy.levels) - 1 > 0 else 0,  # a top that sets subgoals
                      policy_search=hc.policy_search if i == len(hierarchy.levels) - 1 and hc.search_target == "search"
-                     else 0)  # the searching top level's target (HierarchyConfig.search_target)
+                     else 0,  # the searching top level's target (HierarchyConfig.search_target)
+                     imitation=config.route_imitation if i == len(hierarchy.levels) - 1 else 0.0)
             for i, lvl in enumerate(hierarchy.levels)
         ]
         top = hierarchy.levels[-1]
+        if config.route_imitation and not hc.goal_return:
+            raise ValueError("TrainerConfig.route_imitation: > 0 needs HierarchyConfig.goal_return (the routes it imitates)")
+        # the goal returns' top-level proposals (collector's "route" rows), for route_imitation
+        self.route_buffer = make_replay_buffer(self.buffers[-1].storage.max_size, device=self.device) \
+            if config.route_imitation else None
         self.explorer = None
         if self.rnd is not None:
             self.explorer = _Learner(top.explore_actor, top.explore_critic, q_bound=top.q_bound, gamma=hc.gamma,
@@ -454,6 +475,8 @@ class Trainer:
                 td = part[level_key(i)]
                 if td.numel():
                     rb.extend(td.to(self.device))
+            if self.route_buffer is not None and part["route"].shape[0]:
+                self.route_buffer.extend(part["route"].to(self.device))
             visited = part["visited", "achieved_goal"]
             cells = self.map_cells(visited.numpy())
             np.add.at(self.visits, cells, 1)
@@ -529,6 +552,9 @@ class Trainer:
                     jobs.append((f"level_{i}", learner, cur, self._draw(rb)))
         explore = learning and self.explorer is not None and len(self.explore_buffer) > cfg.min_buffer
         idx_e = self._draw(self.explore_buffer) if explore else None
+        top = f"level_{len(self.buffers) - 1}"
+        if self.route_buffer is not None and len(self.route_buffer) and jobs and jobs[-1][0] == top:
+            jobs[-1] = (*jobs[-1], self._draw(self.route_buffer))  # route_imitation's rows
         # where the paying rows go in each batch, drawn here so that threads do not change the stream
         pick_e = torch.rand(idx_e[1].shape, device=idx_e[1].device) if explore and cfg.explore_new_share else None
 
@@ -546,7 +572,7 @@ class Trainer:
             return out
 
         tasks = [curriculum_then_explorer] if self.rnd is not None else []
-        tasks += [lambda job=job: self._run_updates(*job[:3], _gather(*job[3])) for job in jobs]
+        tasks += [lambda job=job: self._run_updates(*job[:3], *(_gather(*draw) for draw in job[3:])) for job in jobs]
         if cfg.learn_threads > 1 and len(tasks) > 1:
             if self._pool is None:
                 self._pool = ThreadPoolExecutor(cfg.learn_threads, thread_name_prefix="learn")
@@ -600,13 +626,17 @@ class Trainer:
         idx[:, :k] = paying[(pick[:, :k] * len(paying)).long().clamp_max(len(paying) - 1)]
         return idx
 
-    def _run_updates(self, name: str, learner: _Learner, cur: CuriosityReward | None, rows) -> dict[str, float]:
-        """``updates`` updates of one learner on its gathered rows (``[updates * batch]``)."""
-        acc = []
-        for part in rows.split(rows.shape[0] // self.config.updates):
+    def _run_updates(self, name: str, learner: _Learner, cur: CuriosityReward | None, rows,
+                     imitate=None) -> dict[str, float]:
+        """``updates`` updates of one learner on its gathered rows (``[updates * batch]``); ``imitate``:
+        rows for its actor's route imitation, split the same way."""
+        acc, n = [], self.config.updates
+        parts = [None] * n if imitate is None else [
+            (p.get("observation"), p.get("goal"), p.get("action")) for p in imitate.split(imitate.shape[0] // n)]
+        for part, im in zip(rows.split(rows.shape[0] // n), parts):
             if cur is not None:
                 cur.mix(part)  # the bonus uses the forward model before its update (CHAC)
-            acc.append(learner.update_tensors({k: part.get(k) for k in learner.keys}))
+            acc.append(learner.update_tensors({k: part.get(k) for k in learner.keys}, im))
             if cur is not None:
                 cur.update(part)
         means = torch.stack(acc).mean(0).tolist()  # one device sync per level and episode

@@ -242,3 +242,40 @@ def test_the_levels_below_follow_a_goal_return_greedily_then_explore_on_its_last
 def test_goal_return_needs_the_explore_returns_graph():
     with pytest.raises(ValueError, match="goal_return must be a bool, True only with explore_return > 0"):
         preset("hacx", levels=2, goal_return=True)
+    with pytest.raises(ValueError, match="return_shrink must be a bool, True only with explore_return > 0"):
+        preset("hacx", levels=2, return_shrink=True)
+
+
+def test_a_goal_returns_proposals_are_the_batchs_route_rows():
+    proposals = []
+    col = _walled_collector(goal_return=True)
+    orig = col._act
+
+    def act(i, state, goal, test):
+        action, tested = orig(i, state, goal, test)
+        if i == 1 and col._returning:
+            proposals.append((state.copy(), goal.copy(), action.copy()))
+        return action, tested
+
+    col._act = act
+    batch = col.rollout()
+    route = batch["route"]
+    assert route.shape[0] == len(proposals) > 0  # one row per routed top-level subgoal
+    for key, j in (("observation", 0), ("goal", 1), ("action", 2)):
+        np.testing.assert_allclose(route[key].numpy(), np.array([p[j] for p in proposals]), atol=1e-5)
+    end = col._end_goal
+    np.testing.assert_allclose(route["goal"].numpy(), np.tile(end, (len(proposals), 1)), atol=1e-5)  # the end goal
+    # the subgoals: cells of the route round the wall, then the end goal itself
+    on_route = [min(np.linalg.norm(ROUND - a[:2], axis=1)) < 1e-5 or np.allclose(a[:2], end[:2]) for a in
+                route["action"].numpy()]
+    assert all(on_route) and np.allclose(route["action"][-1].numpy()[:2], end[:2], atol=1e-5)
+    assert "route" not in _walled_collector(goal_return=False).rollout().keys()
+    assert "route" not in col.evaluate(1).keys()  # (an evaluation returns episode stats only)
+
+
+def test_pi_es_returns_are_not_route_rows():
+    col = _walled_collector(goal_return=True)
+    col.tau = 1.0  # every training episode is pi_e's: its return (to a drawn cell) is not a goal return
+    batch = col.rollout()
+    assert bool(batch["episodes", "explore"][0]) and float(batch["episodes", "return_distance"][0]) > 0
+    assert batch["route"].shape[0] == 0

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import copy
 import os
 
 import pandas as pd
@@ -10,7 +11,8 @@ import torch
 
 import hacx_envs
 from hacx_torchrl import GoalEnv, Hierarchy, Trainer, TrainerConfig, exploration_batch, preset, RNDCurriculum
-from hacx_torchrl import TransitionType
+from hacx_torchrl import Level, TransitionType
+from hacx_torchrl.trainer import _Learner
 
 
 def make_trainer(run_dir, method="hacx", episodes=6, checkpoint_every=3, phase_episodes=2, explore_reward="current",
@@ -382,3 +384,70 @@ def test_rows_judged_incrementally_match_a_full_judgement(tmp_path, monkeypatch,
         paid += int((rows.get(("next", "reward")) == 0).sum())
     assert paid > 0  # the batches held rows that pay pi_e: the comparison is not of all -1
     assert t._new[0] == t.rnd.phase and 0 < int(t._new[1].sum()) < len(rb)
+
+def _walled_trainer(run_dir, route_imitation):
+    """A 2-level HACx on test_frontier's walled grid whose graph already holds the way round the wall
+    to the goal: pi_g's training episodes (tau = 0) are goal returns from the first one on."""
+    from test_frontier import ROUND, WALLED
+    torch.manual_seed(0)
+    env = GoalEnv(hacx_envs.make_task("point", WALLED, random=0, speed=0.2, max_actions=300))
+    agent = Hierarchy(preset("hacx", levels=2, horizon=[40, 12], tau=0.0, explore_return=2.0, goal_return=True,
+                             subgoal_test_prob=0.0), env.hierarchy_spec)
+    cfg = TrainerConfig(episodes=3, pretrain_episodes=0, updates=40, batch_size=32, min_buffer=10, eval_every=3,
+                        test_episodes=1, max_buffer_size=5000, progress=False, seed=0, route_imitation=route_imitation)
+    t = Trainer(env, agent, cfg, run_dir=str(run_dir))
+    t.collector.frontier.record(ROUND, ROUND)
+    return t
+
+
+def _route_error(t) -> float:
+    rows = t.route_buffer.storage.get(torch.arange(len(t.route_buffer)))
+    with torch.no_grad():
+        out = t.agent.levels[-1].actor.module(rows["observation"], rows["goal"])
+    return float((out - rows["action"]).pow(2).sum(-1).mean())
+
+
+def test_route_imitation_pulls_pi_gs_top_actor_to_the_goal_returns_subgoals(tmp_path):
+    t = _walled_trainer(tmp_path / "a", route_imitation=1.0)
+    before = _route_error(t) if len(t.route_buffer) else None
+    assert before is None  # nothing stored before the first episode
+    t.train()
+    assert len(t.route_buffer) > 0 and t.learners[-1].imitation == 1.0 and t.learners[0].imitation == 0.0
+    plain = _walled_trainer(tmp_path / "b", route_imitation=0.0)
+    assert plain.route_buffer is None and plain.learners[-1].imitation == 0.0
+    plain.train()
+    plain.route_buffer = t.route_buffer  # the same rows, to measure the untaught actor on them
+    # 120 updates: the taught actor's squared distance to the routes' subgoals falls well below the untaught one's
+    assert _route_error(t) < 0.25 * _route_error(plain)
+    # the route rows are part of the checkpoint
+    again = _walled_trainer(tmp_path / "a", route_imitation=1.0)
+    assert again.load_checkpoint() and len(again.route_buffer) == len(t.route_buffer)
+    assert _route_error(again) == pytest.approx(_route_error(t))
+
+
+def test_route_imitation_adds_its_hand_derived_term_to_the_actors_loss():
+    torch.manual_seed(0)
+    lvl = Level(1, obs_dim=3, goal_dim=2, action_low=[-2, -2], action_high=[2, 2], horizon=5)
+    b = {"observation": torch.randn(4, 3), "goal": torch.randn(4, 2), "action": torch.rand(4, 2),
+         ("next", "observation"): torch.randn(4, 3), ("next", "goal"): torch.randn(4, 2),
+         ("next", "reward"): -torch.ones(4, 1), ("next", "no_bootstrap"): torch.zeros(4, 1, dtype=torch.bool)}
+    obs, goal, target = torch.randn(3, 3), torch.randn(3, 2), torch.tensor([[1.0, 0.0], [0.0, -1.0], [0.5, 0.5]])
+    losses = []
+    for w in (0.0, 2.5):
+        level = copy.deepcopy(lvl)
+        learner = _Learner(level.actor, level.critic, q_bound=5, gamma=0.98, lr=1e-3, clip_target=True, imitation=w)
+        with torch.no_grad():
+            out = level.actor.module(obs, goal)  # before the update: the actor step reads it so
+        losses.append(float(learner.update_tensors(b, (obs, goal, target))[1]))
+    expected = 2.5 * float(((out - target) ** 2).sum(-1).mean())  # w * mean over rows of the squared distance
+    assert losses[1] - losses[0] == pytest.approx(expected, rel=1e-5)
+
+
+def test_route_imitation_needs_goal_returns(tmp_path):
+    env = GoalEnv(hacx_envs.load("point", "reacher", task_kwargs={"random": 0}))
+    agent = Hierarchy(preset("hacx", levels=2, horizon=5, explore_return=2.0), env.hierarchy_spec)
+    with pytest.raises(ValueError, match="route_imitation: > 0 needs HierarchyConfig.goal_return"):
+        Trainer(env, agent, TrainerConfig(route_imitation=1.0, progress=False), run_dir=str(tmp_path))
+    for value in (-1.0, float("nan")):
+        with pytest.raises(ValueError, match="route_imitation"):
+            TrainerConfig(route_imitation=value)

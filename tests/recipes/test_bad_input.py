@@ -65,6 +65,8 @@ TRAINING_CASES = [
     (["--return-patience", "900"], "--return-patience applies with --explore-return > 0 only"),
     (["--explore-return", "10", "--return-patience", "0"], "--return-patience must be >= 1"),
     (["--goal-return", "yes"], "--goal-return: invalid choice: 'yes' (choose from 'off', 'on')"),
+    (["--explore-return", "10", "--route-imitation", "1"], "--route-imitation > 0 needs --goal-return on"),
+    *[([f"--route-imitation={v}"], "--route-imitation must be >= 0 (a finite number)") for v in ("nan", "inf", "-1")],
     *[([f"--preact-l2={v}"], "--preact-l2 must be >= 0 (a finite number)") for v in ("nan", "inf", "-0.1")],
     *[([f"--target-margin={v}"], "--target-margin must be in [0, 0.5] (a finite number)") for v in ("nan", "-0.1", "0.6")],
     *[([f"--explore-new-share={v}"], "--explore-new-share must be in [0, 1] (a finite number)") for v in ("nan", "1.5", "-0.1")],

@@ -187,6 +187,12 @@ def test_noise_random_and_pretrain_flags_reach_the_run(tmp_path):
                                "reacher")
     col = build_run(goal, str(tmp_path / "goal")).collector
     assert col.goal_return and col.frontier.shrink and col.frontier.patience == 2500
+    assert build_run(goal, str(tmp_path / "goal")).route_buffer is None  # the paper's DDPG actor, by default
+    [imitate] = configs_from_args(parser, parser.parse_args(["--walker", "point", "--explore-return", "10", "--goal-return",
+                                                             "on", "--route-imitation", "0.5"]), "reacher")
+    t = build_run(imitate, str(tmp_path / "imitate"))
+    assert [lr.imitation for lr in t.learners] == [0.0] * (len(t.learners) - 1) + [0.5] and t.explorer.imitation == 0.0
+    assert t.route_buffer is not None and D.ROUTE_IMITATION == 0.0
     assert build_run(defaults, str(tmp_path / "default")).learners[0].loss.action_l2 == D.ACTION_L2 == 0.0  # HAC's
     assert build_run(defaults, str(tmp_path / "default")).learners[1].loss.preact_l2 == D.PREACT_L2 == 0.0  # HAC's
     assert build_run(defaults, str(tmp_path / "default")).learners[1].loss.target_margin == D.TARGET_MARGIN == 0.0
