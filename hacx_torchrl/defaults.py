@@ -49,7 +49,11 @@ RETURN_SHRINK = False
 # critic is -H for every subgoal (docs/results.md, "What the top critic ranks"). False: the paper's pi_g.
 GOAL_RETURN = False
 # With GOAL_RETURN: the weight of pi_g's top actor imitating a goal return's subgoals
-# (TrainerConfig.route_imitation; squared distance in subgoal units). 0: off (the paper's DDPG actor).
+# (TrainerConfig.route_imitation; squared distance in subgoal units). Why an option: with the goal
+# return, greedy pi_g still never reached the spiral's goal, its top critic rating untried subgoals
+# above the route's; with weight 1 (m^-2) seeds 3 and 4 reach it greedily from episode 200-300 on
+# (success 0.60 / 0.82 at 1,000, HAC 0 / 0; docs/results.md, "pi_g's top actor imitating the goal
+# returns"). 0: off, the paper's DDPG actor.
 ROUTE_IMITATION = 0.0
 HIDDEN = (64, 64, 64)  # HAC: 3 x 64 ReLU
 GAMMA = 0.98  # HAC
