@@ -352,7 +352,6 @@ class HierarchicalCollector(Collector):
 
     # ----- the episode loop -----
     def _collect(self, frames: int, test: bool, num_episodes: int | None = None) -> TensorDict:
-        k = self.k
         self._actors, self._explorer = self._pinned if self._pinned is not None else self.agent.numpy_actors()
         episodes, visited, steps = [], [], 0
         while (num_episodes is None and (steps < frames or not episodes)) or (
@@ -391,7 +390,7 @@ class HierarchicalCollector(Collector):
             for i, store in enumerate(self._stores):
                 out[level_key(i)] = store.pop_tensordict(i)
             if self._routes is not None:
-                out["route"] = self._routes.pop_tensordict(k - 1).select("observation", "goal", "action", "episode")
+                out["route"] = self._routes.pop_tensordict(self.k - 1).select("observation", "goal", "action", "episode")
         out = TensorDict(out, batch_size=[])
         if self.worker_idx is not None:
             # In a worker process: one storage instead of ~50 tensors, each of which would
