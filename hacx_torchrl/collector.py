@@ -173,7 +173,8 @@ class HierarchicalCollector(Collector):
       ``"achieved_goal"`` (end-goal projection) and ``"episode"``;
     - ``"route"`` (with ``goal_return``, training batches): one row per top-level subgoal that a
       goal return proposed: ``"observation"`` (the state), ``"goal"`` (the end goal), ``"action"``
-      (the route's subgoal) and ``"episode"``: what ``TrainerConfig.route_imitation`` imitates;
+      (the route's subgoal), ``"episode"`` and ``"reached"`` (whether the levels below reached
+      that subgoal): what ``TrainerConfig.route_imitation`` imitates;
     - ``("collector", "traj_ids")``: the episode id of every primitive action, so
       torchrl's frame counts (``total_frames``) are primitive actions.
 
@@ -262,6 +263,7 @@ class HierarchicalCollector(Collector):
         self.goal_return = cfg.goal_return  # ... and so do pi_g's, to the goal's cell once visited
         # a goal return's top-level proposals (state, end goal, subgoal): the batch's "route" rows
         self._routes = _TransitionStore(obs_dim, levels[-1].goal_dim, levels[-1].action_dim, 64) if cfg.goal_return else None
+        self._route_open = False  # the last route row waits for its attempt's outcome
 
     @property
     def test_mode(self) -> bool:
@@ -390,7 +392,9 @@ class HierarchicalCollector(Collector):
             for i, store in enumerate(self._stores):
                 out[level_key(i)] = store.pop_tensordict(i)
             if self._routes is not None:
-                out["route"] = self._routes.pop_tensordict(self.k - 1).select("observation", "goal", "action", "episode")
+                route = self._routes.pop_tensordict(self.k - 1)
+                route["reached"] = route["next", "no_bootstrap"].squeeze(-1)  # its column: set after each attempt
+                out["route"] = route.select("observation", "goal", "action", "episode", "reached")
         out = TensorDict(out, batch_size=[])
         if self.worker_idx is not None:
             # In a worker process: one storage instead of ~50 tensors, each of which would
@@ -416,7 +420,7 @@ class HierarchicalCollector(Collector):
         self._trace[0] = self.proj_end(state)
         self._closest = float(np.linalg.norm(self._trace[0] - self._end_goal))
         frontier = self.frontier
-        self._returning = False
+        self._returning = self._route_open = False
         if frontier is not None:
             self._sub_trace[0] = self.proj_sub(state)
             self._return = [np.nan, np.nan, 0]  # return_distance, return_gap, return_steps
@@ -460,6 +464,7 @@ class HierarchicalCollector(Collector):
                 subgoal = np.clip(subgoal, *action_box(state, self.low[i], self.high[i], self.box[i]))
                 if not self._explore:  # a goal return's proposal (trainer's route_imitation)
                     self._routes.add(state, goal, subgoal, state, goal, 0.0, False, _HA, self._episode)
+                    self._route_open = True  # "reached" is known after the attempt (_run_level)
                 return subgoal, False
             self._end_return()
         elif self._returning and not self.frontier.final_stretch:
@@ -527,6 +532,9 @@ class HierarchicalCollector(Collector):
                 self._subgoals[i - 1] = action
                 start = self._steps
                 next_state = self._run_level(i - 1, state, next_test)
+                if self._route_open and top:  # did the levels below reach the route's subgoal?
+                    self._routes.no_bootstrap[self._routes.n - 1] = self._status[i - 1]
+                    self._route_open = False
             else:
                 next_state = self._step(action)
             attempts += 1

@@ -55,6 +55,13 @@ GOAL_RETURN = False
 # (success 0.60 / 0.82 at 1,000, HAC 0 / 0; docs/results.md, "pi_g's top actor imitating the goal
 # returns"). 0: off, the paper's DDPG actor.
 ROUTE_IMITATION = 0.0
+# Which of those proposals it imitates (TrainerConfig.route_rows). all: every one. reached: only those
+# whose attempt the levels below reached. Why an option: route-imitation seed 0 collapsed (greedy
+# success 0.96 at 500 episodes, 0.04 at 1,000) with its top level re-proposing the route's first
+# subgoal ~8 m south that the levels below missed for 1,000 actions at a time; the returns recover by
+# halving their lookahead after a miss, and only "reached" teaches the actor those shorter hops.
+ROUTE_ROWS = "all"
+ROUTE_ROWS_CHOICES = ("all", "reached")
 HIDDEN = (64, 64, 64)  # HAC: 3 x 64 ReLU
 GAMMA = 0.98  # HAC
 CHAC_ETA = 0.5  # CHAC: weight of the extrinsic reward

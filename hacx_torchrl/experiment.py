@@ -181,6 +181,7 @@ def build_run(config: RunConfig, run_dir: str, *, progress: bool = True, device:
         preact_l2=PREACT_L2 if config.preact_l2 is None else config.preact_l2,
         target_margin=TARGET_MARGIN if config.target_margin is None else config.target_margin,
         actor_search=config.actor_search, route_imitation=config.route_imitation,
+        route_rows=config.route_rows,
     )
     return Trainer(env, hierarchy, cfg, run_dir=run_dir, rnd=rnd, run_config=config.to_dict())
 

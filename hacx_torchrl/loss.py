@@ -96,6 +96,10 @@ class HACLoss(DDPGLoss):
             from the critic's best of the actor's action and ``n`` points in its box at the next
             state (:func:`~hacx_torchrl.policy_search.search_action`), the action of a level that
             acts by that search (``HierarchyConfig.policy_search``; this project's).
+        imitation: weight ``w`` of a behaviour-cloning term (HAC: 0, none): :meth:`loss_imitation`
+            of demonstration rows (observation, goal, action; their own batch, so not part of the
+            loss's tensordict) is ``w * mean(|actor(s, g) - a|^2)``, added to the actor's loss by
+            the learner (``TrainerConfig.route_imitation``: the goal returns' subgoals).
 
     Examples:
         >>> import torch
@@ -145,6 +149,7 @@ class HACLoss(DDPGLoss):
         actor_search: int = 0,
         search_weight: float = 1.0,
         policy_search: int = 0,
+        imitation: float = 0.0,
     ) -> None:
         if q_bound <= 0:
             raise ValueError(f"HACLoss: q_bound must be > 0, got {q_bound}")
@@ -158,6 +163,8 @@ class HACLoss(DDPGLoss):
             raise ValueError(f"HACLoss: actor_search must be an int >= 0, got {actor_search!r}")
         if isinstance(policy_search, bool) or not isinstance(policy_search, int) or policy_search < 0:
             raise ValueError(f"HACLoss: policy_search must be an int >= 0, got {policy_search!r}")
+        if not imitation >= 0:
+            raise ValueError(f"HACLoss: imitation must be >= 0, got {imitation}")
         if not search_weight >= 0:
             raise ValueError(f"HACLoss: search_weight must be >= 0, got {search_weight}")
         if not 0 <= gamma <= 1:
@@ -174,6 +181,7 @@ class HACLoss(DDPGLoss):
         )
         self.action_l2, self.preact_l2 = float(action_l2), float(preact_l2)
         self.actor_search, self.search_weight = actor_search, float(search_weight)
+        self.imitation = float(imitation)
         low, high = (-1.0, 1.0) if action_bounds is None else action_bounds
         low, high = torch.as_tensor(low, dtype=torch.float32), torch.as_tensor(high, dtype=torch.float32)
         self.register_buffer("action_centre", (high + low) / 2)
@@ -203,6 +211,22 @@ class HACLoss(DDPGLoss):
         tensordict.set(self.tensor_keys.priority, td_error, inplace=True)
         loss = self._reduce_loss(loss, tensordict=tensordict, weights=weights)
         return loss, {"pred_value": pred, "target_value": target, "td_error": td_error}
+
+    @staticmethod
+    def imitation_penalty(action: torch.Tensor, target: torch.Tensor) -> torch.Tensor:
+        """The behaviour-cloning penalty of a batch: ``mean(|action - target|^2)`` (summed over dimensions)."""
+        return (action - target).pow(2).sum(-1).mean()
+
+    def loss_imitation(self, rows: TensorDictBase) -> torch.Tensor:
+        """``imitation * imitation_penalty(actor(rows), rows[action])`` for demonstration rows keyed
+        like the loss's batch (the actor's ``in_keys``, its ``out_keys[0]`` the demonstrated
+        action), with gradients into the actor only."""
+        key = self.actor_network.out_keys[0]
+        td = rows.select(*self.actor_in_keys, key, strict=False).detach()
+        target = td.get(key)
+        with self.actor_network_params.to_module(self.actor_network):
+            action = self.actor_network(td.exclude(key)).get(key)
+        return self.imitation * self.imitation_penalty(action, target)
 
     @staticmethod
     def preact_penalty(z: torch.Tensor) -> torch.Tensor:

@@ -164,6 +164,8 @@ class RunConfig:
     route_imitation: float = _field(D.ROUTE_IMITATION, "with --goal-return on, the weight of pi_g's top actor "
                                     "imitating the goal returns' subgoals (squared distance in m, added to its DDPG "
                                     "loss; 0: off, the paper's actor)", low=0.0)
+    route_rows: str = _field(D.ROUTE_ROWS, "with --route-imitation, the proposals it imitates: all, or only those "
+                             "whose attempt reached its subgoal (reached)", choices=D.ROUTE_ROWS_CHOICES)
     collect: str = _field(D.COLLECT, "serial (HAC's: collect an episode, then learn from it) or ahead (the next "
                           "episode is collected in a second process while this one's updates run, with the actors "
                           "from before them: a one-episode policy lag, for a second core)", choices=D.COLLECTS)
@@ -212,6 +214,8 @@ class RunConfig:
             raise ConfigError("goal_return", "on needs --explore-return > 0 (the graph of visited cells it routes over)")
         if self.route_imitation and self.goal_return != "on":
             raise ConfigError("route_imitation", "> 0 needs --goal-return on (the routes it imitates)")
+        if self.route_rows != D.ROUTE_ROWS and not self.route_imitation:
+            raise ConfigError("route_rows", f"{self.route_rows} needs --route-imitation > 0")
         if self.explore_return and self.collect != "serial":
             raise ConfigError("explore_return", f"needs --collect serial (the graph of visited cells lives in the "
                                                 f"collector), got --collect {self.collect}")

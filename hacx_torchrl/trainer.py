@@ -63,6 +63,8 @@ class TrainerConfig:
             :attr:`route_buffer`); 0: off, the paper's DDPG actor. Why: under the task's fixed
             goal the top critic rates untried subgoals far above the route's, so DDPG's actor
             never follows the routes its own training episodes take (docs/results.md).
+        route_rows: which proposals route imitation keeps: ``"all"`` or ``"reached"`` (only those
+            whose attempt the levels below reached, the collector's ``("route", "reached")``).
         min_buffer: a level learns only once its buffer holds more than this (HAC: 250).
         eval_every: training episodes between evaluations (HAC: 100).
         test_episodes: greedy test episodes per evaluation (the paper: 50; HAC: 100).
@@ -109,6 +111,7 @@ class TrainerConfig:
     target_margin: float = D.TARGET_MARGIN
     actor_search: int = D.ACTOR_SEARCH
     route_imitation: float = D.ROUTE_IMITATION
+    route_rows: str = D.ROUTE_ROWS
     min_buffer: int = D.MIN_BUFFER
     eval_every: int = D.EVAL_EVERY
     test_episodes: int = D.TEST_EPISODES
@@ -156,6 +159,8 @@ class TrainerConfig:
             bad("explore_reward", " or ".join(map(repr, D.EXPLORE_REWARDS)))
         if self.collect not in D.COLLECTS:
             bad("collect", " or ".join(map(repr, D.COLLECTS)))
+        if self.route_rows not in D.ROUTE_ROWS_CHOICES or (self.route_rows != D.ROUTE_ROWS and not self.route_imitation):
+            bad("route_rows", " or ".join(map(repr, D.ROUTE_ROWS_CHOICES)) + f" ({D.ROUTE_ROWS!r} without route_imitation)")
         try:
             torch.device(self.device)
         except (RuntimeError, TypeError):
@@ -209,7 +214,8 @@ class _Learner:
                  imitation: float = 0.0) -> None:
         self.loss = HACLoss(actor, critic, q_bound=q_bound, gamma=gamma, clip_target=clip_target,
                             action_l2=action_l2, action_bounds=action_bounds, preact_l2=preact_l2,
-                            target_margin=target_margin, actor_search=actor_search, policy_search=policy_search)
+                            target_margin=target_margin, actor_search=actor_search, policy_search=policy_search,
+                            imitation=imitation)
         self.actor_opt = torch.optim.Adam(actor.parameters(), lr=lr)
         self.critic_opt = torch.optim.Adam(critic.parameters(), lr=lr)
         self._actor, self._critic = actor.module, critic.module
@@ -219,15 +225,18 @@ class _Learner:
                                         ("next", "reward"), ("next", "no_bootstrap")]))
         self._gamma = float(gamma)
         self._low, self._high = self.loss.target_bounds
-        self.imitation = float(imitation)  # TrainerConfig.route_imitation (update_tensors' imitate=)
+        self.imitation = self.loss.imitation  # TrainerConfig.route_imitation (the updates' imitate=)
 
-    def update(self, batch: TensorDictBase) -> dict[str, float]:
+    def update(self, batch: TensorDictBase, imitate: TensorDictBase | None = None) -> dict[str, float]:
+        """One update through :class:`HACLoss`; ``imitate``: demonstration rows for its :meth:`HACLoss.loss_imitation`."""
         # HAC: the critic first, then the actor against the updated critic.
         loss_value, meta = self.loss.loss_value(batch)
         self.critic_opt.zero_grad()
         loss_value.backward()
         self.critic_opt.step()
         loss_actor, _ = self.loss.loss_actor(batch)
+        if imitate is not None and self.imitation:
+            loss_actor = loss_actor + self.loss.loss_imitation(imitate)
         self.actor_opt.zero_grad()
         loss_actor.backward()
         self.actor_opt.step()
@@ -243,7 +252,8 @@ class _Learner:
         """The update of :meth:`update` from a dict of tensors keyed like :attr:`keys`.
 
         ``imitate``: ``(observation, goal, action)`` rows whose actions the actor also imitates, the
-        term ``imitation * mean(|actor(observation, goal) - action|^2)`` added to its loss.
+        term ``imitation * mean(|actor(observation, goal) - action|^2)`` added to its loss
+        (:meth:`HACLoss.loss_imitation`).
         Returns ``[loss_value, loss_actor, q]`` as one detached tensor (no device sync).
         """
         inputs = [b[k] for k in self.actor_keys]
@@ -273,7 +283,7 @@ class _Learner:
             loss_actor = loss_actor + self.loss.preact_l2 * self.loss.preact_penalty(z)
         if imitate is not None and self.imitation:
             obs, goal, target = imitate
-            loss_actor = loss_actor + self.imitation * (self._actor(obs, goal) - target).pow(2).sum(-1).mean()
+            loss_actor = loss_actor + self.imitation * self.loss.imitation_penalty(self._actor(obs, goal), target)
         self._step(self.actor_opt, self._actor_params, loss_actor)
         return torch.stack([loss_value.detach(), loss_actor.detach(), pred.detach().mean()])
 
@@ -475,8 +485,12 @@ class Trainer:
                 td = part[level_key(i)]
                 if td.numel():
                     rb.extend(td.to(self.device))
-            if self.route_buffer is not None and part["route"].shape[0]:
-                self.route_buffer.extend(part["route"].to(self.device))
+            if self.route_buffer is not None:
+                route = part["route"]
+                if self.config.route_rows == "reached":
+                    route = route[route["reached"]]
+                if route.shape[0]:
+                    self.route_buffer.extend(route.select("observation", "goal", "action", "episode").to(self.device))
             visited = part["visited", "achieved_goal"]
             cells = self.map_cells(visited.numpy())
             np.add.at(self.visits, cells, 1)

@@ -6,6 +6,7 @@ import functools
 
 import numpy as np
 import pytest
+import torch
 
 import hacx_envs
 from hacx_envs import layouts
@@ -194,11 +195,12 @@ ROUND = np.array([[-3.5, y] for y in (2.5, 1.5, 0.5)] + [[x, -0.5] for x in np.a
                  + [[3.5, y] for y in (0.5, 1.5, 2.5)] + [[4.5, 2.5], [4.5, 1.5]])
 
 
-def _walled_collector(goal_return: bool, route_to: int = len(ROUND), random_action_prob: float = 0.0, calls=None):
+def _walled_collector(goal_return: bool, route_to: int = len(ROUND), random_action_prob: float = 0.0, calls=None,
+                      horizon=(40, 12)):
     """pi_g's scripted top level proposes the end goal itself (into the wall); the graph holds
     ``ROUND[:route_to]``; ``calls`` collects the states level 0's actor is called in."""
     env = GoalEnv(hacx_envs.make_task("point", WALLED, random=0, speed=0.2, max_actions=600))
-    agent = Hierarchy(preset("hacx", levels=2, horizon=[40, 12], tau=0.0, explore_return=2.0, goal_return=goal_return,
+    agent = Hierarchy(preset("hacx", levels=2, horizon=list(horizon), tau=0.0, explore_return=2.0, goal_return=goal_return,
                              noise=0.0, random_action_prob=random_action_prob, subgoal_test_prob=0.0),
                       env.hierarchy_spec)
     calls = [] if calls is None else calls
@@ -271,6 +273,24 @@ def test_a_goal_returns_proposals_are_the_batchs_route_rows():
     assert all(on_route) and np.allclose(route["action"][-1].numpy()[:2], end[:2], atol=1e-5)
     assert "route" not in _walled_collector(goal_return=False).rollout().keys()
     assert "route" not in col.evaluate(1).keys()  # (an evaluation returns episode stats only)
+
+
+def test_a_route_rows_reached_says_whether_the_levels_below_reached_its_subgoal():
+    col = _walled_collector(goal_return=True, horizon=(8, 40))  # 8 actions of 0.2 m: some of the hops fall short
+    ends = []
+    orig = col._run_level
+
+    def run_level(i, state, subgoal_test):
+        end = orig(i, state, subgoal_test)
+        if i == 0 and col._returning:  # the state level 0 stopped in against the route's subgoal
+            ends.append(bool((np.abs(col.proj_sub(end) - col._subgoals[0]) <= col.threshold[0]).all()))
+        return end
+
+    col._run_level = run_level
+    route = col.rollout()["route"]
+    assert route["reached"].dtype == torch.bool and route["reached"].tolist() == ends
+    assert True in ends and False in ends  # both kinds occur
+    assert all(_walled_collector(goal_return=True).rollout()["route"]["reached"].tolist())  # 40 actions: every hop
 
 
 def test_pi_es_returns_are_not_route_rows():

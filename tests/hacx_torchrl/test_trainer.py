@@ -5,6 +5,7 @@ from __future__ import annotations
 import copy
 import os
 
+import numpy as np
 import pandas as pd
 import pytest
 import torch
@@ -199,14 +200,15 @@ def _level_batch(n, obs_dim, goal_dim, action_dim, seed=0):
     return TensorDict(td, [n])
 
 
-@pytest.mark.parametrize("explore_head, clip, action_l2, preact_l2, margin, heads, search, policy_search", [
-    (False, True, 0.0, 0.0, 0.0, 1, 0, 0), (False, False, 0.0, 0.0, 0.0, 1, 0, 0), (True, True, 0.0, 0.0, 0.0, 1, 0, 0),
+@pytest.mark.parametrize("explore_head, clip, action_l2, preact_l2, margin, heads, search, policy_search, imitation", [
+    (*case, 0.0) for case in [(False, True, 0.0, 0.0, 0.0, 1, 0, 0), (False, False, 0.0, 0.0, 0.0, 1, 0, 0), (True, True, 0.0, 0.0, 0.0, 1, 0, 0),
     (False, True, 0.5, 0.0, 0.0, 1, 0, 0), (False, True, 0.0, 0.3, 0.0, 1, 0, 0), (False, True, 0.5, 0.3, 0.2, 1, 0, 0),
     (True, True, 0.0, 0.3, 0.2, 1, 0, 0), (False, True, 0.0, 0.0, 0.0, 2, 0, 0), (False, False, 0.5, 0.3, 0.2, 2, 0, 0),
     (False, True, 0.0, 0.0, 0.0, 1, 16, 0), (False, True, 0.0, 0.3, 0.2, 2, 16, 0), (True, True, 0.0, 0.0, 0.0, 1, 8, 0),
-    (False, True, 0.0, 0.0, 0.0, 1, 0, 32), (False, True, 0.0, 0.3, 0.2, 2, 8, 32)])
+    (False, True, 0.0, 0.0, 0.0, 1, 0, 32), (False, True, 0.0, 0.3, 0.2, 2, 8, 32)]
+] + [(False, True, 0.0, 0.0, 0.0, 1, 0, 0, 0.7), (False, False, 0.5, 0.3, 0.2, 2, 8, 32, 1.5)])  # + route imitation
 def test_one_fast_update_gives_the_hacloss_update(explore_head, clip, action_l2, preact_l2, margin, heads, search,
-                                                  policy_search):
+                                                  policy_search, imitation):
     # Same weights, batch and (non-trivial) Adam state: one update through each path.
     import copy
 
@@ -219,7 +221,7 @@ def test_one_fast_update_gives_the_hacloss_update(explore_head, clip, action_l2,
     actor, critic = (lvl.explore_actor, lvl.explore_critic) if explore_head else (lvl.actor, lvl.critic)
     kw = dict(q_bound=3.0, gamma=0.98, lr=1e-2, clip_target=clip, action_l2=action_l2,
               action_bounds=(lvl.action_low, lvl.action_high), preact_l2=preact_l2, target_margin=margin,
-              actor_search=search, policy_search=policy_search)
+              actor_search=search, policy_search=policy_search, imitation=imitation)
     ref = _Learner(actor, critic, **kw)
     for s in range(3):  # some Adam state first, through the reference path
         ref.update(_level_batch(64, 6, 0 if explore_head else 3, 2, seed=10 + s))
@@ -229,9 +231,11 @@ def test_one_fast_update_gives_the_hacloss_update(explore_head, clip, action_l2,
     batch = _level_batch(64, 6, 0 if explore_head else 3, 2, seed=1)
     before = [p.detach().clone() for p in a2.parameters()]
     torch.manual_seed(7)  # the same search candidates on both paths
-    m_ref = ref.update(batch.clone())
+    demo = _level_batch(16, 6, 3, 2, seed=2).select("observation", "goal", "action") if imitation else None
+    m_ref = ref.update(batch.clone(), demo)
     torch.manual_seed(7)
-    m_fast = fast.update_tensors({k: batch.get(k) for k in fast.keys}).tolist()
+    m_fast = fast.update_tensors({k: batch.get(k) for k in fast.keys},
+                                 None if demo is None else (demo["observation"], demo["goal"], demo["action"])).tolist()
     for p, q in zip([*actor.parameters(), *critic.parameters()], [*a2.parameters(), *c2.parameters()]):
         torch.testing.assert_close(q, p, rtol=1e-6, atol=1e-7)
     assert m_fast == pytest.approx([m_ref["loss_value"], m_ref["loss_actor"], m_ref["q"]], rel=1e-6)
@@ -385,16 +389,17 @@ def test_rows_judged_incrementally_match_a_full_judgement(tmp_path, monkeypatch,
     assert paid > 0  # the batches held rows that pay pi_e: the comparison is not of all -1
     assert t._new[0] == t.rnd.phase and 0 < int(t._new[1].sum()) < len(rb)
 
-def _walled_trainer(run_dir, route_imitation):
+def _walled_trainer(run_dir, route_imitation, route_rows="all", horizon=(40, 12)):
     """A 2-level HACx on test_frontier's walled grid whose graph already holds the way round the wall
     to the goal: pi_g's training episodes (tau = 0) are goal returns from the first one on."""
     from test_frontier import ROUND, WALLED
     torch.manual_seed(0)
     env = GoalEnv(hacx_envs.make_task("point", WALLED, random=0, speed=0.2, max_actions=300))
-    agent = Hierarchy(preset("hacx", levels=2, horizon=[40, 12], tau=0.0, explore_return=2.0, goal_return=True,
+    agent = Hierarchy(preset("hacx", levels=2, horizon=list(horizon), tau=0.0, explore_return=2.0, goal_return=True,
                              subgoal_test_prob=0.0), env.hierarchy_spec)
     cfg = TrainerConfig(episodes=3, pretrain_episodes=0, updates=40, batch_size=32, min_buffer=10, eval_every=3,
-                        test_episodes=1, max_buffer_size=5000, progress=False, seed=0, route_imitation=route_imitation)
+                        test_episodes=1, max_buffer_size=5000, progress=False, seed=0, route_imitation=route_imitation,
+                        route_rows=route_rows)
     t = Trainer(env, agent, cfg, run_dir=str(run_dir))
     t.collector.frontier.record(ROUND, ROUND)
     return t
@@ -423,6 +428,23 @@ def test_route_imitation_pulls_pi_gs_top_actor_to_the_goal_returns_subgoals(tmp_
     again = _walled_trainer(tmp_path / "a", route_imitation=1.0)
     assert again.load_checkpoint() and len(again.route_buffer) == len(t.route_buffer)
     assert _route_error(again) == pytest.approx(_route_error(t))
+
+
+def test_route_rows_reached_keeps_only_the_proposals_the_levels_below_reached(tmp_path):
+    for rows in ("all", "reached"):
+        t = _walled_trainer(tmp_path / rows, route_imitation=1.0, route_rows=rows, horizon=(8, 40))
+        seek = lambda obs, goal: np.clip(goal[:2] - obs[:2] - 0.5 * obs[2:4], -1.0, 1.0)  # noqa: E731
+        t.collector.set_actors(([seek, lambda obs, goal: goal[:2].copy()], lambda obs, goal: obs[:2].copy()))
+        batch = t.collector.rollout()  # scripted level 0, 8 actions of 0.2 m: some of the route's hops fall short
+        t.store(batch)
+        route = batch["route"]
+        kept = route if rows == "all" else route[route["reached"]]
+        assert 0 < kept.shape[0] < (route.shape[0] if rows == "reached" else route.shape[0] + 1)
+        stored = t.route_buffer.storage.get(torch.arange(len(t.route_buffer)))
+        assert torch.equal(stored["action"], kept["action"]) and torch.equal(stored["observation"], kept["observation"])
+    for bad in ({"route_rows": "reached"}, {"route_rows": "some", "route_imitation": 1.0}):
+        with pytest.raises(ValueError, match="TrainerConfig.route_rows must be 'all' or 'reached'"):
+            TrainerConfig(**bad)
 
 
 def test_route_imitation_adds_its_hand_derived_term_to_the_actors_loss():

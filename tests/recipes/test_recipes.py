@@ -193,6 +193,11 @@ def test_noise_random_and_pretrain_flags_reach_the_run(tmp_path):
     t = build_run(imitate, str(tmp_path / "imitate"))
     assert [lr.imitation for lr in t.learners] == [0.0] * (len(t.learners) - 1) + [0.5] and t.explorer.imitation == 0.0
     assert t.route_buffer is not None and D.ROUTE_IMITATION == 0.0
+    assert t.config.route_rows == D.ROUTE_ROWS == "all"
+    [reached] = configs_from_args(parser, parser.parse_args(["--walker", "point", "--explore-return", "10", "--goal-return",
+                                                             "on", "--route-imitation", "0.5", "--route-rows", "reached"]),
+                                  "reacher")
+    assert build_run(reached, str(tmp_path / "reached")).config.route_rows == "reached"
     assert build_run(defaults, str(tmp_path / "default")).learners[0].loss.action_l2 == D.ACTION_L2 == 0.0  # HAC's
     assert build_run(defaults, str(tmp_path / "default")).learners[1].loss.preact_l2 == D.PREACT_L2 == 0.0  # HAC's
     assert build_run(defaults, str(tmp_path / "default")).learners[1].loss.target_margin == D.TARGET_MARGIN == 0.0
