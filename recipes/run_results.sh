@@ -22,6 +22,8 @@
 #   bash recipes/run_results.sh slow-open-relative-levels-stored-noise  # ... with noise in units of each level's reach
 #   bash recipes/run_results.sh slow-open-stored  # the open field's defaults, HACx's --explore-reward stored
 #   bash recipes/run_results.sh slow-open-range  # relative, levels, stored, subgoals around the state (--subgoal-range)
+#   bash recipes/run_results.sh slow-open-range-chac  # CHAC and flat RND beside them (issue 15 item 2), same folder
+#   bash recipes/run_results.sh slow-open-range-rnd
 #   bash recipes/run_results.sh slow-spiral-range  # the same on the slow-point spiral maze
 #   bash recipes/run_results.sh slow-spiral-range-top20  # ... with the top level's box at 20 m
 #   bash recipes/run_results.sh slow-spiral-range-penalty  # ... box 450, --penalty-goals also-subgoal
@@ -82,6 +84,8 @@ case "$case_" in
   slow-open-relative-levels-stored) args=(--grids slow_point_open_field_relative_levels_scale_explore_stored) ;;
   slow-open-relative-levels-stored-noise) args=(--grids slow_point_open_field_relative_levels_scale_explore_stored_noise_reach) ;;
   slow-open-range) args=(--grids slow_point_open_field_relative_levels_scale_explore_stored_subgoal_range) ;;
+  slow-open-range-chac) args=(--grids slow_point_open_field_subgoal_range_chac) ;;  # CHAC beside slow-open-range's runs
+  slow-open-range-rnd) args=(--grids slow_point_open_field_subgoal_range_flat_rnd) ;;  # flat RND beside them
   slow-open-range-top40) args=(--grids slow_point_open_field_relative_levels_scale_explore_stored_subgoal_range_top40) ;;
   slow-spiral-range) args=(--grids slow_point_spiral_maze_relative_levels_scale_explore_stored_subgoal_range) ;;
   slow-spiral-range-top20) args=(--grids slow_point_spiral_maze_relative_levels_scale_explore_stored_subgoal_range_top20) ;;
@@ -110,7 +114,7 @@ case "$case_" in
   reacher3-2019-hac|reacher3-2019-hacx) args=(--grids ant_reacher_3_levels_hac2019 --methods "${case_#reacher3-2019-}") ;;
   reacher3-2019-ahead-hac) args=(--grids ant_reacher_3_levels_hac2019_collect_ahead) ;;  # + --collect ahead (issue 12)
   random3-hac|random3-hacx) args=(--grids ant_four_rooms_random_3_levels --methods "${case_#random3-}") ;;  # HAC's random rooms
-  *) echo "usage: $0 {all|point|ant-hac|ant-hacx|ant4-hac|ant4-hacx|slow-spiral3|slow-spiral3-u50|slow-spiral4|slow-spiral4-u50|slow-spiral4-upd200|slow-spiral|slow-spiral-linear|slow-spiral-norandom|slow-open|slow-open-bounds|slow-open-relative|slow-open-relative-state|slow-open-relative-upper|slow-open-relative-upper-linear|slow-open-relative-upper-stored|slow-open-stored|slow-open-relative-levels-stored|slow-open-relative-levels-stored-noise|slow-open-range|slow-open-range-top40|slow-spiral-range|slow-spiral-range-top20|slow-spiral-range-penalty|slow-spiral-range-penalty-h40|slow-spiral-h40-current|slow-spiral-h40-chac|slow-spiral-h40-rnd|slow-spiral-h40-return|slow-spiral-h40-return10|slow-spiral-h40-goal-return|slow-spiral-h40-route-imitation|slow-spiral-h40-route-reached|slow-spiral-h40-new-share|slow-spiral-h40-twin|slow-spiral-h40-twin-search|slow-spiral-h40-twin-policy-search|slow-spiral-range-top10-h50|ant2-hac|ant2-hacx|ant3-hac|ant3-hacx|ant3-sat-hac|ant3-sat-hacx|ant3-2019-hac|ant3-2019-hacx|reacher3-2019-hac|reacher3-2019-hacx|reacher3-2019-ahead-hac|random3-hac|random3-hacx} [sweep flags]" >&2
+  *) echo "usage: $0 {all|point|ant-hac|ant-hacx|ant4-hac|ant4-hacx|slow-spiral3|slow-spiral3-u50|slow-spiral4|slow-spiral4-u50|slow-spiral4-upd200|slow-spiral|slow-spiral-linear|slow-spiral-norandom|slow-open|slow-open-bounds|slow-open-relative|slow-open-relative-state|slow-open-relative-upper|slow-open-relative-upper-linear|slow-open-relative-upper-stored|slow-open-stored|slow-open-relative-levels-stored|slow-open-relative-levels-stored-noise|slow-open-range|slow-open-range-chac|slow-open-range-rnd|slow-open-range-top40|slow-spiral-range|slow-spiral-range-top20|slow-spiral-range-penalty|slow-spiral-range-penalty-h40|slow-spiral-h40-current|slow-spiral-h40-chac|slow-spiral-h40-rnd|slow-spiral-h40-return|slow-spiral-h40-return10|slow-spiral-h40-goal-return|slow-spiral-h40-route-imitation|slow-spiral-h40-route-reached|slow-spiral-h40-new-share|slow-spiral-h40-twin|slow-spiral-h40-twin-search|slow-spiral-h40-twin-policy-search|slow-spiral-range-top10-h50|ant2-hac|ant2-hacx|ant3-hac|ant3-hacx|ant3-sat-hac|ant3-sat-hacx|ant3-2019-hac|ant3-2019-hacx|reacher3-2019-hac|reacher3-2019-hacx|reacher3-2019-ahead-hac|random3-hac|random3-hacx} [sweep flags]" >&2
      exit 2 ;;
 esac
 [ "$case_" != point ] && [ -n "${SEEDS:-}" ] && args+=(--seeds $SEEDS)
