@@ -439,7 +439,7 @@ def test_route_rows_reached_keeps_only_the_proposals_the_levels_below_reached(tm
         t.store(batch)
         route = batch["route"]
         kept = route if rows == "all" else route[route["reached"]]
-        assert 0 < kept.shape[0] < (route.shape[0] if rows == "reached" else route.shape[0] + 1)
+        assert 0 < kept.shape[0] and (rows == "all" or kept.shape[0] < route.shape[0])  # "reached" drops some
         stored = t.route_buffer.storage.get(torch.arange(len(t.route_buffer)))
         assert torch.equal(stored["action"], kept["action"]) and torch.equal(stored["observation"], kept["observation"])
     for bad in ({"route_rows": "reached"}, {"route_rows": "some", "route_imitation": 1.0}):
