@@ -76,9 +76,10 @@ class CuriosityReward(nn.Module):
         return (pred - batch.get(("next", "observation"))).pow(2).mean(-1)
 
     @torch.no_grad()
-    def bonus(self, batch: TensorDictBase) -> torch.Tensor:
+    def bonus(self, batch: TensorDictBase, *, track: bool = True) -> torch.Tensor:
+        """The batch's bonus; ``track=False`` leaves the running min / max as they are (a probe's read)."""
         err = self._error(batch)
-        if int(self.err_count) < self.err_list_size:
+        if track and int(self.err_count) < self.err_list_size:
             self.err_min.copy_(torch.minimum(self.err_min, err.min()))
             self.err_max.copy_(torch.maximum(self.err_max, err.max()))
             self.err_count += err.numel()

@@ -28,7 +28,7 @@ from hacx_torchrl.policy_search import search_action
 from hacx_torchrl.transition import TransitionType
 
 __all__ = ["level_goal_space", "hindsight_goal_stats", "actor_saturation", "q_action_spread", "greedy_reach",
-           "walking_speed", "path_reach", "visited_frontier", "subgoal_distance",
+           "walking_speed", "path_reach", "q_by_distance", "curiosity_bonus", "visited_frontier", "subgoal_distance",
            "subgoal_walls", "critic_saturation", "novelty_coverage", "heading_by_position", "direction_reach",
            "attempt_novelty", "corridor_subgoals", "waypoint_reach", "explore_rows",
            "explore_subgoals", "bootstrap_rows", "candidate_search", "ExperienceGraph", "experience_reach"]
@@ -285,6 +285,70 @@ def q_action_spread(agent: Hierarchy, index: int, batch: TensorDictBase, *, num_
         "q_action_std": float(q.std(0).mean()),
         "q_greedy": float(critic(*inputs, actor(*inputs)).mean()),
     }
+
+
+@torch.no_grad()
+def q_by_distance(agent: Hierarchy, index: int, batch: TensorDictBase, *, radius: float,
+                  edges: Sequence[float] | None = None, points: int = 17) -> dict:
+    """Does level ``index``'s critic (``index`` >= 1) tell near subgoals from far ones?
+
+    Per row of ``batch`` (a level's rows), Q at subgoals on a grid of ``points`` per position
+    coordinate (``x``, ``y`` where the subgoal space names them, else all), offsets in
+    ``[-radius, radius]`` from the row's state (e.g. the level's ``--subgoal-range`` box), the
+    other coordinates those of the actor's own subgoal, clipped to the level's bounds. Returns ``q_median`` / ``q_mean``: per bin ``[edges[j],
+    edges[j+1])`` of the offset's length, Q over rows and grid points (NaN for an empty bin);
+    ``best_distance``: the median offset length of each row's best grid point; ``actor_distance``:
+    the median distance of the actor's own subgoal from the state. A critic whose unreachable
+    subgoals rate like its reachable ones gives the actor no reason to stay in reach
+    (docs/results.md, CHAC's level 1 at its box's corner).
+    """
+    if points < 2 or not 0 < radius < float("inf"):
+        raise ValueError(f"q_by_distance: need points >= 2 and a finite radius > 0, got {points} and {radius}")
+    space = agent.task_spec.subgoal
+    dims = [i for i, n in enumerate(space.names) if n in ("x", "y")] or list(range(space.dim))
+    edges = [float(e) for e in (range(int(np.floor(radius * len(dims) ** 0.5)) + 2) if edges is None else edges)]
+    if len(edges) < 2 or edges[0] < 0 or any(b <= a for a, b in zip(edges, edges[1:])):
+        raise ValueError(f"q_by_distance: edges must be >= 2 increasing numbers >= 0, got {edges}")
+    at, greedy = _greedy_subgoals(agent, index, batch, "q_by_distance")
+    level = agent.levels[index]
+    axis = torch.linspace(-radius, radius, points, dtype=torch.float64)
+    offsets = torch.cartesian_prod(*[axis] * len(dims)).reshape(-1, len(dims))  # [m, dims]
+    n, m = at.shape[0], offsets.shape[0]
+    cand = torch.as_tensor(greedy).unsqueeze(1).repeat(1, m, 1)  # [n, m, subgoal dim]
+    cand[..., dims] = torch.as_tensor(at[:, dims]).unsqueeze(1) + offsets
+    cand = torch.minimum(torch.maximum(cand.float(), level.action_low), level.action_high)
+    inputs = [x.unsqueeze(1).expand(n, m, *x.shape[1:]) for x in _inputs(batch, False)]
+    q = level.critic.module(*inputs, cand).reshape(n, m)
+    length = offsets.norm(dim=-1).float()
+    q_median, q_mean = [], []
+    for lo, hi in zip(edges, edges[1:]):
+        sel = q[:, (length >= lo) & (length < hi)]
+        q_median.append(float(sel.median()) if sel.numel() else float("nan"))
+        q_mean.append(float(sel.mean()) if sel.numel() else float("nan"))
+    actor = np.linalg.norm(greedy[:, dims] - at[:, dims], axis=-1)
+    return {"edges": edges, "q_median": q_median, "q_mean": q_mean, "best_distance": float(length[q.argmax(1)].median()),
+            "actor_distance": float(np.median(actor))}
+
+
+@torch.no_grad()
+def curiosity_bonus(curiosity, batch: TensorDictBase, *, floor_tol: float = 0.01) -> dict[str, float]:
+    """CHAC's curiosity bonus on a level's rows, without touching its running min / max.
+
+    ``curiosity`` is a :class:`~hacx_torchrl.curiosity.CuriosityReward`. Returns ``bonus_mean``;
+    ``at_floor``: share of rows within ``floor_tol`` of -1 (a bonus that is -1 on every row is a
+    constant, and ``eta * r + (1 - eta) * bonus`` then only rescales and shifts the level's
+    rewards: its subgoal-test penalty ``-H`` becomes ``-eta H - (1 - eta)``); ``above_zero``: share
+    above 0 (possible once the min / max are frozen); ``err_median`` and the ``err_min`` /
+    ``err_max`` the bonus is normalised by.
+    """
+    lo, hi = float(curiosity.err_min), float(curiosity.err_max)
+    if not lo < hi:
+        raise ValueError(f"curiosity_bonus: the reward has seen no spread of errors yet (min {lo}, max {hi})")
+    bonus = curiosity.bonus(batch, track=False).squeeze(-1)
+    err = curiosity._error(batch)
+    return {"bonus_mean": float(bonus.mean()), "at_floor": float((bonus <= -1.0 + floor_tol).float().mean()),
+            "above_zero": float((bonus > 0).float().mean()), "err_median": float(err.median()),
+            "err_min": lo, "err_max": hi}
 
 
 def _pick(level, explore: bool, explore_name: str, name: str):

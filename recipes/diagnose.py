@@ -19,6 +19,9 @@ ahead, and stops. ``--explore`` (HACx in a maze) prints where pi_e's replay rows
 along the corridor and what share counts as new now and counted when stored (``diagnostics.explore_rows``), then
 pi_e's subgoals and critic along the corridor (``diagnostics.explore_subgoals``), and stops. ``--rnd-maps`` prints, per RND phase, how the "new"
 region sits against the states visited before the phase (``diagnostics.novelty_coverage``) and stops.
+``--subgoal-q R`` prints, per level above 0, its critic over subgoals within R m of the state by their
+distance (``diagnostics.q_by_distance``: does it rate unreachable subgoals below reachable ones?) and, for
+CHAC, each level's curiosity bonus on its rows (``diagnostics.curiosity_bonus``), and stops.
 
 Example:
     python recipes/diagnose.py runs/results/ant_four_rooms/hac/seed_0 --distances 1 2 3
@@ -28,6 +31,7 @@ Example:
     python recipes/diagnose.py runs/results/slow_point_spiral_maze/hacx/seed_0 --waypoints 0 5 10 20 --trials 2
     python recipes/diagnose.py runs/results/slow_point_spiral_maze/hacx/seed_0 --experience 0 10 20 --trials 2
     python recipes/diagnose.py runs/results/slow_point_spiral_maze/hacx/seed_0 --explore
+    python recipes/diagnose.py runs/results/slow_point_spiral_maze/chac/seed_0 --subgoal-q 4
 """
 
 import argparse
@@ -43,7 +47,7 @@ from hacx_torchrl.diagnostics import (actor_saturation, attempt_novelty, bootstr
                                       direction_reach, explore_rows, explore_subgoals, greedy_reach,
                                       heading_by_position,
                                       hindsight_goal_stats, path_reach,
-                                      novelty_coverage, q_action_spread, subgoal_distance,
+                                      novelty_coverage, q_action_spread, q_by_distance, curiosity_bonus, subgoal_distance,
                                       subgoal_walls, visited_frontier, waypoint_reach, ExperienceGraph, experience_reach)
 from hacx_torchrl.experiment import open_run
 
@@ -91,6 +95,10 @@ if __name__ == "__main__":
     p.add_argument("--search", type=int, nargs="+", metavar="N",
                    help="per level above 0: the critic's best of N uniform candidates in the actor's box against the "
                         "actor's own action, on replay rows (what --actor-search regresses on); then stop")
+    p.add_argument("--subgoal-q", type=float, nargs="+", default=None, metavar="R",
+                   help="per level above 0: its critic over subgoals on a grid within R m of the state (one R for all, "
+                        "or one per level above 0, e.g. the run's --subgoal-range), by distance in 1 m bins; for CHAC, "
+                        "each level's curiosity bonus; then stop")
     p.add_argument("--far", type=float, default=10.0, help="--rnd-maps: distance (m) beyond which a cell counts as far from the visits (default: 10)")
     args = p.parse_args()
     if args.samples < 1 or args.trials < 1 or args.goals < 1:
@@ -115,6 +123,8 @@ if __name__ == "__main__":
         p.error(f"--attempts must be >= 0, got {args.attempts}")
     if not 0 < args.far < float("inf"):
         p.error(f"--far must be a finite number > 0, got {args.far}")
+    if args.subgoal_q is not None and not all(0 < r < float("inf") for r in args.subgoal_q):
+        p.error(f"--subgoal-q must be finite numbers > 0, got {args.subgoal_q}")
     if args.search and min(args.search) < 1:
         p.error(f"--search must be ints >= 1, got {args.search}")
     torch.set_num_threads(1)
@@ -154,6 +164,28 @@ if __name__ == "__main__":
                 r = candidate_search(agent, i, batch, candidates=n)
                 print(f"{i:5d}  {n:5d}  {r['beaten']:6.2f}  {r['beaten_by_1']:13.2f}  {r['q_actor']:7.2f}  "
                       f"{r['q_best']:6.2f}  {r['distance']:21.1f}")
+        raise SystemExit(0)
+    if args.subgoal_q is not None:
+        radii = args.subgoal_q * (agent.num_levels - 1) if len(args.subgoal_q) == 1 else args.subgoal_q
+        if len(radii) != agent.num_levels - 1:
+            p.error(f"--subgoal-q: one R, or one per level above 0 ({agent.num_levels - 1}), got {len(radii)}")
+        print(f"per level above 0, {args.samples} replay rows at most: its critic's median Q over subgoals within R m "
+              "of the state (a grid), by their distance (m); its best grid point's and its actor's own subgoal's "
+              "distance (medians)")
+        for i, rb in enumerate(trainer.buffers[1:], start=1):
+            if len(rb) == 0:
+                print(f"level {i}: empty")
+                continue
+            r = q_by_distance(agent, i, rb.sample(min(len(rb), args.samples)), radius=radii[i - 1])
+            bins = ", ".join(f"[{a:g}, {b:g}) {q:.2f}" for a, b, q in zip(r["edges"], r["edges"][1:], r["q_median"]))
+            print(f"level {i}, R = {radii[i - 1]:g} m: {bins}; best {r['best_distance']:.2f} m, actor {r['actor_distance']:.2f} m")
+        for i, (rb, cur) in enumerate(zip(trainer.buffers, trainer.curiosity)):
+            if cur is not None and not float(cur.err_min) < float(cur.err_max):
+                print(f"level {i} curiosity: no learning step yet (no errors seen)")
+            elif cur is not None and len(rb):
+                c = curiosity_bonus(cur, rb.sample(min(len(rb), args.samples)))
+                print(f"level {i} curiosity: bonus mean {c['bonus_mean']:+.3f}, at -1 {c['at_floor']:.2f}, above 0 "
+                      f"{c['above_zero']:.2f}; error median {c['err_median']:.3g} in [{c['err_min']:.3g}, {c['err_max']:.3g}]")
         raise SystemExit(0)
     if args.heading_radii:
         if agent.levels[0].action_dim != 2:

@@ -13,11 +13,12 @@ import hacx_envs
 from hacx_envs import layouts
 from hacx_torchrl import GoalEnv, Hierarchy, HierarchyConfig, TransitionType, level_key, preset
 from hacx_torchrl import HierarchicalCollector
+from hacx_torchrl.curiosity import CuriosityReward
 from hacx_torchrl.diagnostics import (actor_saturation, bootstrap_rows, candidate_search, attempt_novelty, critic_saturation, direction_reach, greedy_reach,
                                       corridor_subgoals, explore_rows, explore_subgoals, heading_by_position,
                                       hindsight_goal_stats, novelty_coverage,
                                       path_reach,
-                                      q_action_spread, subgoal_distance, subgoal_walls, visited_frontier,
+                                      q_action_spread, q_by_distance, curiosity_bonus, subgoal_distance, subgoal_walls, visited_frontier,
                                       walking_speed, waypoint_reach, ExperienceGraph, experience_reach)
 from test_collector import make
 from toy import line_spec
@@ -117,6 +118,55 @@ def test_q_action_spread_is_zero_for_an_action_blind_critic():
     assert out["q_greedy"] == pytest.approx(out["q_mean"], abs=1e-5)  # the action does not matter
     with pytest.raises(ValueError, match="exploration head"):
         q_action_spread(agent, 1, batch, explore=True)
+
+
+class DistanceCritic(torch.nn.Module):
+    """Q = -|subgoal - state| on the line: a critic that prefers subgoals in reach."""
+
+    def forward(self, obs, goal, action):
+        return -(action - obs).abs()
+
+
+def test_q_by_distance_bins_the_critic_over_subgoals_around_the_state():
+    agent = line_agent()
+    agent.levels[1].critic.module = DistanceCritic()
+    constant_actor(agent.levels[1], 20.0)  # the actor's own subgoal at the upper bound, 10
+    batch = rows(obs=[0.0, 9.5], goal=[3.0] * 2, reward=[-1] * 2, ttype=[HA] * 2)
+    out = q_by_distance(agent, 1, batch, radius=2.0, edges=[0, 0.5, 1.5, 2.5], points=5)  # offsets -2, -1, 0, 1, 2
+    # state 0: Q -2, -1, 0, -1, -2; state 9.5: 11.5 and 10.5 are clipped to the bound 10 (Q -0.5)
+    assert out["q_median"] == pytest.approx([0.0, -1.0, -2.0])
+    assert out["q_mean"] == pytest.approx([0.0, (-1 - 1 - 1 - 0.5) / 4, (-2 - 2 - 2 - 0.5) / 4])
+    assert out["best_distance"] == 0.0
+    assert out["actor_distance"] == pytest.approx(np.median([10.0, 0.5]), abs=1e-4)
+    assert math.isnan(q_by_distance(agent, 1, batch, radius=2.0, edges=[0, 0.5, 0.7], points=5)["q_median"][1])  # no grid point there
+    for bad in ([1.0], [0.0, 2.0, 1.0], [-1.0, 1.0]):
+        with pytest.raises(ValueError, match="edges"):
+            q_by_distance(agent, 1, batch, radius=2.0, edges=bad)
+    with pytest.raises(ValueError, match="radius"):
+        q_by_distance(agent, 1, batch, radius=0.0, edges=[0, 1])
+    with pytest.raises(ValueError, match="primitive actions"):
+        q_by_distance(agent, 0, batch, radius=2.0, edges=[0, 1])
+
+
+def test_curiosity_bonus_reads_the_bonus_without_moving_its_min_and_max():
+    cur = CuriosityReward(obs_dim=2, action_dim=1, err_list_size=100)
+    with pytest.raises(ValueError, match="no spread"):
+        curiosity_bonus(cur, TensorDict({}, [0]))
+    last = [m for m in cur.model.modules() if isinstance(m, torch.nn.Linear)][-1]
+    with torch.no_grad():
+        last.weight.zero_()
+        last.bias.zero_()  # f(a, s) = 0: each row's error is mean(s'^2)
+        cur.err_min.fill_(0.0)
+        cur.err_max.fill_(4.0)
+    nxt = torch.arange(5.0).unsqueeze(-1).repeat(1, 2)  # errors 0, 1, 4, 9, 16
+    batch = TensorDict({"observation": torch.zeros(5, 2), "action": torch.zeros(5, 1), "next": {"observation": nxt}}, [5])
+    out = curiosity_bonus(cur, batch)  # bonus (err - 0) / 4 - 1: -1, -0.75, 0, 1.25, 3
+    assert out["bonus_mean"] == pytest.approx(0.5)
+    assert out["at_floor"] == pytest.approx(0.2) and out["above_zero"] == pytest.approx(0.4)
+    assert out["err_median"] == pytest.approx(4.0) and (out["err_min"], out["err_max"]) == (0.0, 4.0)
+    assert (float(cur.err_max), int(cur.err_count)) == (4.0, 0)  # read only, though not frozen yet
+    cur.bonus(batch)  # the training path still tracks them
+    assert (float(cur.err_max), int(cur.err_count)) == (16.0, 5)
 
 
 def test_greedy_reach_on_the_point():

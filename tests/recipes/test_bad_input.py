@@ -185,6 +185,8 @@ INSPECT_CASES = [
     (["diagnose.py", "{run}", "--path-distances", "nan"], "--path-distances must be finite numbers >= 0"),
     (["diagnose.py", "{run}", "--distances", "nan"], "--distances must be finite numbers > 0"),
     (["diagnose.py", "{run}", "--far", "inf"], "--far must be a finite number > 0"),
+    (["diagnose.py", "{run}", "--subgoal-q", "0"], "--subgoal-q must be finite numbers > 0"),
+    (["diagnose.py", "{run}", "--subgoal-q", "1", "2"], "--subgoal-q: one R, or one per level above 0 (1), got 2"),
     (["diagnose.py", "{run}", "--corridor-distances", "0"], "--corridor-distances must be finite numbers > 0"),
     (["diagnose.py", "{run}", "--waypoints", "-1"], "--waypoints must be finite numbers >= 0"),
     (["diagnose.py", "{run}", "--waypoints", "1", "--waypoint-level", "0"], "--waypoint-level must be in [1, 1]"),

@@ -52,6 +52,12 @@ def test_each_recipe_runs_a_tiny_budget(tmp_path, task):
         att = run("diagnose.py", str(tmp_path / "run"), "--attempts", "1")
         assert att.returncode == 0, att.stderr[-2000:]
         assert "attempts; end new" in att.stdout.splitlines()[-1], att.stdout
+    if method == "chac":  # its critic over subgoals around the state, and its curiosity on its rows
+        sq = run("diagnose.py", str(tmp_path / "run"), "--subgoal-q", "2", "--samples", "64")
+        assert sq.returncode == 0, sq.stderr[-2000:]
+        lines = sq.stdout.splitlines()
+        assert lines[2].startswith("level 1, R = 2 m: [0, 1) ") and lines[2].count("[") == 3, sq.stdout  # corner 2.83 m
+        assert [ln.split()[:3] for ln in lines[3:]] == [["level", str(i), "curiosity:"] for i in (0, 1)], sq.stdout
     if method == "hac":  # the diagnostics of the saved run: one row per level, then the greedy reach
         diag = run("diagnose.py", str(tmp_path / "run"), "--samples", "64", "--trials", "1", "--distances", "1",
                    "--path-distances", "0", "1000", "--goals", "1")
