@@ -261,6 +261,7 @@ class HierarchicalCollector(Collector):
                                            shrink=cfg.return_shrink)
             self._sub_trace = np.empty((self.max_actions + 1, spec.subgoal.dim))
         self.goal_return = cfg.goal_return  # ... and so do pi_g's, to the goal's cell once visited
+        self.route_lookahead = cfg.route_lookahead  # their route rows' subgoals (0: the return's own)
         # a goal return's top-level proposals (state, end goal, subgoal): the batch's "route" rows
         self._routes = _TransitionStore(obs_dim, levels[-1].goal_dim, levels[-1].action_dim, 64) if cfg.goal_return else None
         self._route_open = False  # the last route row waits for its attempt's outcome
@@ -461,9 +462,13 @@ class HierarchicalCollector(Collector):
         if self._returning and i == self.k - 1:
             subgoal = self.frontier.subgoal(self._trace[self._steps], self._steps)
             if subgoal is not None:  # on the way back: the route's subgoal, untested, no noise
-                subgoal = np.clip(subgoal, *action_box(state, self.low[i], self.high[i], self.box[i]))
-                if not self._explore:  # a goal return's proposal (trainer's route_imitation)
-                    self._routes.add(state, goal, subgoal, state, goal, 0.0, False, _HA, self._episode)
+                box = action_box(state, self.low[i], self.high[i], self.box[i])
+                subgoal = np.clip(subgoal, *box)
+                if not self._explore:  # a goal return's proposal (trainer's route_imitation), or the
+                    label = subgoal  # route's subgoal route_lookahead m ahead from here
+                    if self.route_lookahead:
+                        label = np.clip(self.frontier.ahead(self._trace[self._steps], self.route_lookahead), *box)
+                    self._routes.add(state, goal, label, state, goal, 0.0, False, _HA, self._episode)
                     self._route_open = True  # "reached" is known after the attempt (_run_level)
                 return subgoal, False
             self._end_return()

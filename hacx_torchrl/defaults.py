@@ -62,6 +62,14 @@ ROUTE_IMITATION = 0.0
 # halving their lookahead after a miss, and only "reached" teaches the actor those shorter hops.
 ROUTE_ROWS = "all"
 ROUTE_ROWS_CHOICES = ("all", "reached")
+# The subgoal those rows hold (HierarchyConfig.route_lookahead): the route's, this many m ahead of the
+# row's state; 0: the one the return proposed (EXPLORE_RETURN m ahead). Why an option: from the final
+# checkpoint of route imitation at W = 100 with reached rows, seed 3 (greedy success 0.56 at 1,000
+# episodes; its failing episodes stay at the spiral's start, the top level proposing the route's
+# subgoal 8 m south behind a short wall), 3,000 more top-actor steps on the same rows relabelled
+# 5 m ahead gave 7 of 8 greedy test episodes at the goal, against 3 of 8 with their own 10 m labels
+# (the same steps, states and test episodes; docs/results.md, session 24). 0: the committed runs'.
+ROUTE_LOOKAHEAD = 0.0
 HIDDEN = (64, 64, 64)  # HAC: 3 x 64 ReLU
 GAMMA = 0.98  # HAC
 CHAC_ETA = 0.5  # CHAC: weight of the extrinsic reward

@@ -216,6 +216,18 @@ class FrontierReturn:
             return self._final.copy()
         return self.rest(ahead)
 
+    def ahead(self, xy: np.ndarray, lookahead: float) -> np.ndarray | None:
+        """The subgoal ``lookahead`` m of the current route ahead of ``xy``'s cell (the ``final`` one
+        where the target lies within it), without moving the return on; ``None`` without a route.
+        (A goal return's rows for ``route_imitation`` may be labelled at another lookahead than the
+        return's own.)"""
+        if self._distance is None:
+            return None
+        ahead = walk_ahead(self._distance, self._next, self._cell_of(xy), self._target, lookahead)
+        if ahead == self._target and self._final is not None:
+            return self._final.copy()
+        return self.rest(ahead)
+
     @property
     def remaining(self) -> float:
         """Planned distance (m) from where the last subgoal was asked to the target."""

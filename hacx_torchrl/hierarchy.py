@@ -56,6 +56,9 @@ class HierarchyConfig:
             graph to the end goal's cell once one was visited, the end goal itself the last
             subgoal, the levels below exploring on that last stretch (test episodes never route;
             this project's option).
+        route_lookahead: with ``goal_return``, the subgoal a goal return's ``"route"`` row holds (what
+            ``route_imitation`` imitates): the route's subgoal this many m ahead of the row's state
+            (0: the one the return proposed, ``explore_return`` m ahead; this project's option).
         explore_critic: pi_e's critic output, ``"sigmoid"`` (HAC's, the default) or
             ``"linear"`` (:class:`~hacx_torchrl.level.BoundedCritic`; this project's option).
         input_scale: the networks' inputs, ``"raw"`` (HAC's), ``"bounds"`` (coordinates
@@ -110,6 +113,7 @@ class HierarchyConfig:
     return_patience: int = D.RETURN_PATIENCE
     return_shrink: bool = D.RETURN_SHRINK
     goal_return: bool = D.GOAL_RETURN
+    route_lookahead: float = D.ROUTE_LOOKAHEAD
     explore_critic: str = D.EXPLORE_CRITIC
     input_scale: str = D.INPUT_SCALE
     goal_input: str = D.GOAL_INPUT
@@ -172,6 +176,10 @@ class HierarchyConfig:
         if not isinstance(self.goal_return, bool) or (self.goal_return and not self.explore_return):
             raise ValueError(f"HierarchyConfig.goal_return must be a bool, True only with explore_return > 0 (the "
                              f"graph it routes over), got {self.goal_return!r} with explore_return {self.explore_return!r}")
+        if not _is_real(self.route_lookahead) or not math.isfinite(self.route_lookahead) or self.route_lookahead < 0 \
+                or (self.route_lookahead and not self.goal_return):
+            raise ValueError(f"HierarchyConfig.route_lookahead must be a finite number >= 0, > 0 only with goal_return "
+                             f"(the routes it labels), got {self.route_lookahead!r} with goal_return {self.goal_return!r}")
         if self.explore_critic not in D.EXPLORE_CRITICS:
             raise ValueError(f"HierarchyConfig.explore_critic: allowed values are {D.EXPLORE_CRITICS}, "
                              f"got {self.explore_critic!r}")

@@ -166,6 +166,9 @@ class RunConfig:
                                     "loss; 0: off, the paper's actor)", low=0.0)
     route_rows: str = _field(D.ROUTE_ROWS, "with --route-imitation, the proposals it imitates: all, or only those "
                              "whose attempt reached its subgoal (reached)", choices=D.ROUTE_ROWS_CHOICES)
+    route_lookahead: float = _field(D.ROUTE_LOOKAHEAD, "with --route-imitation, the subgoal it imitates at each "
+                                    "proposal of a goal return: the route's, this many m ahead (0: the one the return "
+                                    "proposed, --explore-return m ahead)", low=0.0)
     collect: str = _field(D.COLLECT, "serial (HAC's: collect an episode, then learn from it) or ahead (the next "
                           "episode is collected in a second process while this one's updates run, with the actors "
                           "from before them: a one-episode policy lag, for a second core)", choices=D.COLLECTS)
@@ -216,6 +219,8 @@ class RunConfig:
             raise ConfigError("route_imitation", "> 0 needs --goal-return on (the routes it imitates)")
         if self.route_rows != D.ROUTE_ROWS and not self.route_imitation:
             raise ConfigError("route_rows", f"{self.route_rows} needs --route-imitation > 0")
+        if self.route_lookahead and not self.route_imitation:
+            raise ConfigError("route_lookahead", "> 0 needs --route-imitation > 0 (the rows it labels)")
         if self.explore_return and self.collect != "serial":
             raise ConfigError("explore_return", f"needs --collect serial (the graph of visited cells lives in the "
                                                 f"collector), got --collect {self.collect}")

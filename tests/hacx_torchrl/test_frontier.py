@@ -80,6 +80,17 @@ def test_a_final_subgoal_replaces_the_targets_own_and_the_return_goes_on_there()
     assert not f.final_stretch and f.subgoal(U[6], 0) is None  # without a final: over in the target's cell
 
 
+def test_ahead_reads_the_route_at_another_lookahead_without_moving_it_on():
+    f = FrontierReturn(cell=1.0, lookahead=2.0, patience=100)
+    f.record(U, U)
+    assert f.ahead(U[0], 4.0) is None  # no route yet
+    f.plan(U[0], np.random.default_rng(0), target=6, final=np.array([2.7, 0.2]))
+    assert f.ahead(U[0], 4.0).tolist() == [2.5, 2.5] and f.ahead(U[0], 1.0).tolist() == [0.5, 1.5]
+    assert f.ahead(U[3], 3.0).tolist() == [2.7, 0.2]  # the target 3 cells on: the final subgoal
+    assert f.subgoal(U[0], 0).tolist() == [0.5, 2.5] and not f.final_stretch  # the return's own 2 m, unmoved
+    assert f.remaining == 6.0
+
+
 def test_targets_are_drawn_by_count_weight_among_the_cells_reachable_from_the_start():
     f = FrontierReturn(cell=1.0, lookahead=2.0, patience=100)
     # cell (0, 0) visited 3 times, (1, 0) once, (2, 0) twice, then an episode elsewhere: (5, 5)-(6, 5)
@@ -196,12 +207,13 @@ ROUND = np.array([[-3.5, y] for y in (2.5, 1.5, 0.5)] + [[x, -0.5] for x in np.a
 
 
 def _walled_collector(goal_return: bool, route_to: int = len(ROUND), random_action_prob: float = 0.0, calls=None,
-                      horizon=(40, 12)):
+                      horizon=(40, 12), route_lookahead: float = 0.0):
     """pi_g's scripted top level proposes the end goal itself (into the wall); the graph holds
     ``ROUND[:route_to]``; ``calls`` collects the states level 0's actor is called in."""
     env = GoalEnv(hacx_envs.make_task("point", WALLED, random=0, speed=0.2, max_actions=600))
     agent = Hierarchy(preset("hacx", levels=2, horizon=list(horizon), tau=0.0, explore_return=2.0, goal_return=goal_return,
-                             noise=0.0, random_action_prob=random_action_prob, subgoal_test_prob=0.0),
+                             noise=0.0, random_action_prob=random_action_prob, subgoal_test_prob=0.0,
+                             route_lookahead=route_lookahead),
                       env.hierarchy_spec)
     calls = [] if calls is None else calls
 
@@ -291,6 +303,32 @@ def test_a_route_rows_reached_says_whether_the_levels_below_reached_its_subgoal(
     assert route["reached"].dtype == torch.bool and route["reached"].tolist() == ends
     assert True in ends and False in ends  # both kinds occur
     assert all(_walled_collector(goal_return=True).rollout()["route"]["reached"].tolist())  # 40 actions: every hop
+
+
+def test_route_rows_hold_the_routes_subgoal_route_lookahead_m_ahead():
+    col = _walled_collector(goal_return=True, route_lookahead=4.0)  # the return itself proposes 2 m ahead
+    proposed = []
+    orig = col._act
+
+    def act(i, state, goal, test):
+        action, tested = orig(i, state, goal, test)
+        if i == 1 and col._returning:
+            proposed.append(action.copy())
+        return action, tested
+
+    col._act = act
+    route = col.rollout()["route"]
+    end = col._end_goal[:2]
+    goal_index = int(np.argmin(np.linalg.norm(ROUND - (np.floor(end) + 0.5), axis=1)))
+    assert np.allclose(ROUND[goal_index], np.floor(end) + 0.5)  # the goal's cell is on the route
+    for obs, label, own in zip(route["observation"].numpy(), route["action"].numpy(), proposed):
+        j = int(np.argmin(np.linalg.norm(ROUND - obs[:2], axis=1)))  # the row's cell (or the nearest visited one)
+        want = end if j + 4 >= goal_index else ROUND[j + 4]  # 4 cells of route on, or the end goal itself
+        np.testing.assert_allclose(label[:2], want, atol=1e-5)
+    assert len(proposed) == route.shape[0] > 3
+    assert any(not np.allclose(a, b) for a, b in zip(route["action"].numpy(), proposed))  # not the proposals
+    with pytest.raises(ValueError, match="route_lookahead must be a finite number >= 0, > 0 only with goal_return"):
+        preset("hacx", levels=2, explore_return=2.0, route_lookahead=4.0)
 
 
 def test_pi_es_returns_are_not_route_rows():
