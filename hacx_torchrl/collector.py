@@ -464,9 +464,9 @@ class HierarchicalCollector(Collector):
             if subgoal is not None:  # on the way back: the route's subgoal, untested, no noise
                 box = action_box(state, self.low[i], self.high[i], self.box[i])
                 subgoal = np.clip(subgoal, *box)
-                if not self._explore:  # a goal return's proposal (trainer's route_imitation), or the
-                    label = subgoal  # route's subgoal route_lookahead m ahead from here
-                    if self.route_lookahead:
+                if not self._explore:  # a goal return's proposal (trainer's route_imitation) ...
+                    label = subgoal
+                    if self.route_lookahead:  # ... or the route's subgoal route_lookahead m ahead of here
                         label = np.clip(self.frontier.ahead(self._trace[self._steps], self.route_lookahead), *box)
                     self._routes.add(state, goal, label, state, goal, 0.0, False, _HA, self._episode)
                     self._route_open = True  # "reached" is known after the attempt (_run_level)

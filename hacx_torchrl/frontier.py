@@ -210,23 +210,23 @@ class FrontierReturn:
         if arrived or not np.isfinite(remaining) or steps - self._best_step > self.patience:
             self._distance = None  # arrived, cut off, or no cell gained in `patience` actions
             return None
-        ahead = walk_ahead(self._distance, self._next, c, self._target, self._look)
-        if ahead == self._target and self._final is not None:
-            self.final_stretch = True
-            return self._final.copy()
-        return self.rest(ahead)
+        subgoal, final = self._walk(c, self._look)
+        self.final_stretch |= final
+        return subgoal
 
     def ahead(self, xy: np.ndarray, lookahead: float) -> np.ndarray | None:
         """The subgoal ``lookahead`` m of the current route ahead of ``xy``'s cell (the ``final`` one
         where the target lies within it), without moving the return on; ``None`` without a route.
         (A goal return's rows for ``route_imitation`` may be labelled at another lookahead than the
         return's own.)"""
-        if self._distance is None:
-            return None
-        ahead = walk_ahead(self._distance, self._next, self._cell_of(xy), self._target, lookahead)
+        return None if self._distance is None else self._walk(self._cell_of(xy), lookahead)[0]
+
+    def _walk(self, c: int, lookahead: float) -> tuple[np.ndarray, bool]:
+        """The route's subgoal ``lookahead`` m ahead of cell ``c``, and whether it is the ``final`` one."""
+        ahead = walk_ahead(self._distance, self._next, c, self._target, lookahead)
         if ahead == self._target and self._final is not None:
-            return self._final.copy()
-        return self.rest(ahead)
+            return self._final.copy(), True
+        return self.rest(ahead), False
 
     @property
     def remaining(self) -> float:
