@@ -76,15 +76,19 @@ class CuriosityReward(nn.Module):
         return (pred - batch.get(("next", "observation"))).pow(2).mean(-1)
 
     @torch.no_grad()
-    def bonus(self, batch: TensorDictBase, *, track: bool = True) -> torch.Tensor:
-        """The batch's bonus; ``track=False`` leaves the running min / max as they are (a probe's read)."""
-        err = self._error(batch)
+    def bonus(self, batch: TensorDictBase) -> torch.Tensor:
+        return self.normalise(self._error(batch)).unsqueeze(-1)
+
+    @torch.no_grad()
+    def normalise(self, err: torch.Tensor, *, track: bool = True) -> torch.Tensor:
+        """``(err - min) / (max - min) - 1``; ``track=False`` leaves the running min / max as they are
+        (a probe's read)."""
         if track and int(self.err_count) < self.err_list_size:
             self.err_min.copy_(torch.minimum(self.err_min, err.min()))
             self.err_max.copy_(torch.maximum(self.err_max, err.max()))
             self.err_count += err.numel()
         span = (self.err_max - self.err_min).clamp_min(1e-12)
-        return ((err - self.err_min) / span - 1.0).unsqueeze(-1)
+        return (err - self.err_min) / span - 1.0
 
     def mix(self, batch: TensorDictBase) -> TensorDictBase:
         """Replace the batch reward by ``eta * r_ext + (1 - eta) * bonus`` (in place)."""

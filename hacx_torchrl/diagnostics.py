@@ -295,8 +295,10 @@ def q_by_distance(agent: Hierarchy, index: int, batch: TensorDictBase, *, radius
     Per row of ``batch`` (a level's rows), Q at subgoals on a grid of ``points`` per position
     coordinate (``x``, ``y`` where the subgoal space names them, else all), offsets in
     ``[-radius, radius]`` from the row's state (e.g. the level's ``--subgoal-range`` box), the
-    other coordinates those of the actor's own subgoal, clipped to the level's bounds. Returns ``q_median`` / ``q_mean``: per bin ``[edges[j],
-    edges[j+1])`` of the offset's length, Q over rows and grid points (NaN for an empty bin);
+    other coordinates those of the actor's own subgoal, clipped to the level's bounds. Returns
+    ``edges`` (default: 1 m bins out to the grid's farthest point); ``q_median`` / ``q_mean``: per
+    bin ``[edges[j], edges[j+1])`` of the offset's length, Q over rows and grid points (NaN for an
+    empty bin);
     ``best_distance``: the median offset length of each row's best grid point; ``actor_distance``:
     the median distance of the actor's own subgoal from the state. A critic whose unreachable
     subgoals rate like its reachable ones gives the actor no reason to stay in reach
@@ -344,8 +346,8 @@ def curiosity_bonus(curiosity, batch: TensorDictBase, *, floor_tol: float = 0.01
     lo, hi = float(curiosity.err_min), float(curiosity.err_max)
     if not lo < hi:
         raise ValueError(f"curiosity_bonus: the reward has seen no spread of errors yet (min {lo}, max {hi})")
-    bonus = curiosity.bonus(batch, track=False).squeeze(-1)
     err = curiosity._error(batch)
+    bonus = curiosity.normalise(err, track=False)
     return {"bonus_mean": float(bonus.mean()), "at_floor": float((bonus <= -1.0 + floor_tol).float().mean()),
             "above_zero": float((bonus > 0).float().mean()), "err_median": float(err.median()),
             "err_min": lo, "err_max": hi}
