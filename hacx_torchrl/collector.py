@@ -258,7 +258,7 @@ class HierarchicalCollector(Collector):
             names = spec.subgoal.names or ()
             self.frontier = FrontierReturn(cell=cfg.return_cell, lookahead=cfg.explore_return, patience=cfg.return_patience,
                                            rest_dims=[j for j, n in enumerate(names) if n.startswith("v")],
-                                           shrink=cfg.return_shrink)
+                                           shrink=cfg.return_shrink, sight=cfg.return_sight)
             self._sub_trace = np.empty((self.max_actions + 1, spec.subgoal.dim))
         self.goal_return = cfg.goal_return  # ... and so do pi_g's, to the goal's cell once visited
         self.route_lookahead = cfg.route_lookahead  # their route rows' subgoals (0: the return's own)

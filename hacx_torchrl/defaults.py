@@ -41,6 +41,14 @@ RETURN_PATIENCE = 500
 # gave 0 of 6: one failed level-2 attempt (1,000 actions) outlasts it. False: the rule of the
 # committed --explore-return runs.
 RETURN_SHRINK = False
+# Stop each of the return's subgoals at the last cell of route in straight sight over visited cells
+# (HierarchyConfig.return_sight). Why an option: W = 100 route-imitation seeds 3 and 4 ended at
+# greedy success 0.56 / 0.68, their top actors copying the routes' 10 m subgoals behind the short
+# wall south of the spiral's start; from their final checkpoints, the route rows relabelled with
+# sight and 3,000 actor steps (route_imitation 100): 8 / 8 greedy successes each, against 3 / 8 and
+# 4 / 8 with the rows' own 10 m labels; the median hop stays 9.3-9.4 m (docs/results.md, session 25).
+# False: the rule of the committed --explore-return runs.
+RETURN_SIGHT = False
 # pi_g's return to the goal (HierarchyConfig.goal_return; needs explore_return's graph): once a
 # training episode has visited the end goal's cell, pi_g's training episodes route there the
 # same way, so that the top level's rows under the task's own goal include routes that reach it.

@@ -67,6 +67,10 @@ class FrontierReturn:
             ahead (down to one cell), and ``lookahead`` again after one that gained: the levels
             below head straight for their subgoal, and the state ``lookahead`` m of path ahead may
             lie behind a wall (``False``: always ``lookahead``).
+        sight: each subgoal is the last cell of the route (within ``lookahead``) that the straight
+            segment from the asking cell's centre reaches over visited cells only: no subgoal hides
+            behind an unvisited region (a wall, on a maze) for levels that head straight for it
+            (``False``: ``lookahead`` m of route on, wherever that lies).
 
     :meth:`record` adds one episode's states: their end-goal positions ``[n, 2]`` (consecutive,
     so that the cells they cross are joined) and their subgoal projections ``[n, d]`` (a cell
@@ -92,13 +96,13 @@ class FrontierReturn:
     """
 
     def __init__(self, *, cell: float, lookahead: float, patience: int, rest_dims: Sequence[int] = (),
-                 shrink: bool = False) -> None:
+                 shrink: bool = False, sight: bool = False) -> None:
         if not (np.isfinite(cell) and cell > 0) or not (np.isfinite(lookahead) and lookahead > 0):
             raise ValueError(f"FrontierReturn: cell and lookahead must be finite numbers > 0, got {cell}, {lookahead}")
         if not (isinstance(patience, (int, np.integer)) and patience >= 1):
             raise ValueError(f"FrontierReturn: patience must be an int >= 1 (actions), got {patience!r}")
         self.cell, self.lookahead, self.patience = float(cell), float(lookahead), int(patience)
-        self.rest_dims, self.shrink = list(rest_dims), bool(shrink)
+        self.rest_dims, self.shrink, self.sight = list(rest_dims), bool(shrink), bool(sight)
         self._index: dict[tuple[int, int], int] = {}
         self._keys: list[tuple[int, int]] = []
         self._neighbours: list[dict[int, float]] = []  # neighbour -> centre distance (m)
@@ -222,11 +226,28 @@ class FrontierReturn:
         return None if self._distance is None else self._walk(self._cell_of(xy), lookahead)[0]
 
     def _walk(self, c: int, lookahead: float) -> tuple[np.ndarray, bool]:
-        """The route's subgoal ``lookahead`` m ahead of cell ``c``, and whether it is the ``final`` one."""
-        ahead = walk_ahead(self._distance, self._next, c, self._target, lookahead)
+        """The route's subgoal ``lookahead`` m ahead of cell ``c`` (``sight``: or the last cell before
+        that one in straight sight of ``c``), and whether it is the ``final`` one."""
+        if not self.sight:
+            ahead = walk_ahead(self._distance, self._next, c, self._target, lookahead)
+        else:  # walk_ahead's walk, stopped before the first cell out of sight (the next hop is always in sight)
+            ahead, start = c, self._distance[c]
+            while ahead != self._target and start - self._distance[ahead] < lookahead:
+                nxt = int(self._next[ahead])
+                if ahead != c and not self.in_sight(c, nxt):
+                    break
+                ahead = nxt
         if ahead == self._target and self._final is not None:
             return self._final.copy(), True
         return self.rest(ahead), False
+
+    def in_sight(self, a: int, b: int) -> bool:
+        """Whether the segment between cells ``a`` and ``b``'s centres crosses visited cells only
+        (sampled every quarter cell, ends included)."""
+        pa, pb = self._centres[a], self._centres[b]
+        n = int(np.ceil(np.linalg.norm(pb - pa) / (0.25 * self.cell))) + 1
+        keys = np.floor((pa + np.linspace(0.0, 1.0, max(n, 2))[:, None] * (pb - pa)) / self.cell).astype(np.int64)
+        return all(tuple(key) in self._index for key in keys.tolist())
 
     @property
     def remaining(self) -> float:

@@ -52,6 +52,9 @@ class HierarchyConfig:
         return_shrink: the return's next subgoal lies half as far ahead after an attempt that
             gained less than a cell (down to ``return_cell``), ``explore_return`` m again after one
             that gained.
+        return_sight: each of the return's subgoals is the last cell of its ``explore_return`` m of
+            route in straight sight over visited cells (``FrontierReturn(sight=True)``): no subgoal
+            behind a wall for levels that head straight for theirs.
         goal_return: with ``explore_return``, pi_g's training episodes too first route over that
             graph to the end goal's cell once one was visited, the end goal itself the last
             subgoal, the levels below exploring on that last stretch (test episodes never route;
@@ -112,6 +115,7 @@ class HierarchyConfig:
     return_cell: float = D.RETURN_CELL
     return_patience: int = D.RETURN_PATIENCE
     return_shrink: bool = D.RETURN_SHRINK
+    return_sight: bool = D.RETURN_SIGHT
     goal_return: bool = D.GOAL_RETURN
     route_lookahead: float = D.ROUTE_LOOKAHEAD
     explore_critic: str = D.EXPLORE_CRITIC
@@ -170,9 +174,11 @@ class HierarchyConfig:
         if self.explore_return and (kinds[-1] != "rnd" or self.levels < 2):
             raise ValueError(f"HierarchyConfig.explore_return applies to a hierarchy with pi_e on its top level "
                              f"(exploration 'rnd', levels > 1), got {kinds} ({self.levels} levels)")
-        if not isinstance(self.return_shrink, bool) or (self.return_shrink and not self.explore_return):
-            raise ValueError(f"HierarchyConfig.return_shrink must be a bool, True only with explore_return > 0 (the "
-                             f"return it shortens), got {self.return_shrink!r} with explore_return {self.explore_return!r}")
+        for name in ("return_shrink", "return_sight"):
+            v = getattr(self, name)
+            if not isinstance(v, bool) or (v and not self.explore_return):
+                raise ValueError(f"HierarchyConfig.{name} must be a bool, True only with explore_return > 0 (the "
+                                 f"return it shapes), got {v!r} with explore_return {self.explore_return!r}")
         if not isinstance(self.goal_return, bool) or (self.goal_return and not self.explore_return):
             raise ValueError(f"HierarchyConfig.goal_return must be a bool, True only with explore_return > 0 (the "
                              f"graph it routes over), got {self.goal_return!r} with explore_return {self.explore_return!r}")

@@ -158,6 +158,9 @@ class RunConfig:
     return_shrink: str = _field("on" if D.RETURN_SHRINK else "off", "with --explore-return, halve the return's "
                                 "lookahead after an attempt that gains no cell (down to one cell; off: always the "
                                 "full lookahead)", choices=("off", "on"))
+    return_sight: str = _field("on" if D.RETURN_SIGHT else "off", "with --explore-return, stop each of the return's "
+                               "subgoals at the last cell of route in straight sight over visited cells (off: the "
+                               "lookahead's cell wherever it lies)", choices=("off", "on"))
     goal_return: str = _field("on" if D.GOAL_RETURN else "off", "with --explore-return, pi_g's training episodes "
                               "first route the same way to the end goal's cell once one was visited (off: the "
                               "paper's pi_g)", choices=("off", "on"))
@@ -210,7 +213,7 @@ class RunConfig:
                                                 f"{self.method} with {levels} level(s)")
         if not self.explore_return:
             defaults = {f.name: f.default for f in dataclasses.fields(self)}
-            for name in ("return_patience", "return_shrink"):
+            for name in ("return_patience", "return_shrink", "return_sight"):
                 if getattr(self, name) != defaults[name]:
                     raise ConfigError(name, "applies with --explore-return > 0 only")
         if self.goal_return == "on" and not self.explore_return:

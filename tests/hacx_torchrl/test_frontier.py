@@ -68,6 +68,29 @@ def test_shrink_halves_the_lookahead_after_an_attempt_without_a_cell_gained():
     assert [fixed.subgoal(U[0], t).tolist() for t in (0, 10)] == [[2.5, 2.5]] * 2
 
 
+def test_sight_stops_each_subgoal_at_the_last_route_cell_seen_straight_over_visited_cells():
+    f = FrontierReturn(cell=1.0, lookahead=4.0, patience=100, sight=True)
+    f.record(U, U)
+    assert f.in_sight(0, 2) and f.in_sight(2, 4)  # up the left column; across the top
+    assert not f.in_sight(0, 3)  # (0.5, 0.5) -> (1.5, 2.5) crosses (1, 1), never visited
+    assert not f.in_sight(0, 6)  # straight across the U's unvisited middle
+    f.plan(U[0], np.random.default_rng(0), target=6)
+    assert f.subgoal(U[0], 0).tolist() == [0.5, 2.5]  # the U's corner, not 4 cells on at (2.5, 2.5)
+    # from the corner (0, 2): (2, 2) is seen along the top; (2, 1) is not ((1.75, 1.875) lies in (1, 1))
+    assert f.subgoal(U[2], 10).tolist() == [2.5, 2.5]
+    assert f.ahead(U[4], 4.0).tolist() == [2.5, 0.5]  # down the right column: the target itself
+    blind = FrontierReturn(cell=1.0, lookahead=4.0, patience=100)
+    blind.record(U, U)
+    blind.plan(U[0], np.random.default_rng(0), target=6)
+    assert blind.subgoal(U[0], 0).tolist() == [2.5, 2.5] and blind.subgoal(U[2], 10).tolist() == [2.5, 0.5]
+    line = np.stack([np.arange(8) + 0.5, np.full(8, 0.5)], axis=1)  # a straight corridor: sight changes nothing
+    straight = FrontierReturn(cell=1.0, lookahead=4.0, patience=100, sight=True)
+    straight.record(line, line)
+    straight.plan(line[0], np.random.default_rng(0), target=7, final=np.array([7.9, 0.1]))
+    assert straight.subgoal(line[0], 0).tolist() == [4.5, 0.5]
+    assert straight.subgoal(line[4], 10).tolist() == [7.9, 0.1] and straight.final_stretch  # the final, in sight
+
+
 def test_a_final_subgoal_replaces_the_targets_own_and_the_return_goes_on_there():
     f = FrontierReturn(cell=1.0, lookahead=2.0, patience=100)
     f.record(U, U)
@@ -256,8 +279,9 @@ def test_the_levels_below_follow_a_goal_return_greedily_then_explore_on_its_last
 def test_goal_return_needs_the_explore_returns_graph():
     with pytest.raises(ValueError, match="goal_return must be a bool, True only with explore_return > 0"):
         preset("hacx", levels=2, goal_return=True)
-    with pytest.raises(ValueError, match="return_shrink must be a bool, True only with explore_return > 0"):
-        preset("hacx", levels=2, return_shrink=True)
+    for name in ("return_shrink", "return_sight"):
+        with pytest.raises(ValueError, match=f"{name} must be a bool, True only with explore_return > 0"):
+            preset("hacx", levels=2, **{name: True})
 
 
 def test_a_goal_returns_proposals_are_the_batchs_route_rows():

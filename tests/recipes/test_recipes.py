@@ -187,12 +187,13 @@ def test_noise_random_and_pretrain_flags_reach_the_run(tmp_path):
     assert (frontier.lookahead, frontier.cell, frontier.patience) == (10.0, D.RETURN_CELL, D.RETURN_PATIENCE)
     assert frontier.rest_dims == []  # the point's default subgoal: (x, y)
     assert not build_run(ret, str(tmp_path / "return")).collector.goal_return  # the paper's pi_g, by default
-    assert not frontier.shrink  # the committed return runs' rule
+    assert not frontier.shrink and not frontier.sight  # the committed return runs' rules
     [goal] = configs_from_args(parser, parser.parse_args(["--walker", "point", "--explore-return", "10", "--goal-return",
-                                                          "on", "--return-shrink", "on", "--return-patience", "2500"]),
+                                                          "on", "--return-shrink", "on", "--return-patience", "2500",
+                                                          "--return-sight", "on"]),
                                "reacher")
     col = build_run(goal, str(tmp_path / "goal")).collector
-    assert col.goal_return and col.frontier.shrink and col.frontier.patience == 2500
+    assert col.goal_return and col.frontier.shrink and col.frontier.sight and col.frontier.patience == 2500
     assert build_run(goal, str(tmp_path / "goal")).route_buffer is None  # the paper's DDPG actor, by default
     [imitate] = configs_from_args(parser, parser.parse_args(["--walker", "point", "--explore-return", "10", "--goal-return",
                                                              "on", "--route-imitation", "0.5"]), "reacher")
