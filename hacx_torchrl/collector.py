@@ -261,7 +261,8 @@ class HierarchicalCollector(Collector):
                                            shrink=cfg.return_shrink, sight=cfg.return_sight)
             self._sub_trace = np.empty((self.max_actions + 1, spec.subgoal.dim))
         self.goal_return = cfg.goal_return  # ... and so do pi_g's, to the goal's cell once visited
-        self.route_lookahead = cfg.route_lookahead  # their route rows' subgoals (0: the return's own)
+        self.route_lookahead = cfg.route_lookahead  # their route rows' subgoals (0: the return's own) ...
+        self.route_sight = cfg.route_sight  # ... kept in straight sight over visited cells
         # a goal return's top-level proposals (state, end goal, subgoal): the batch's "route" rows
         self._routes = _TransitionStore(obs_dim, levels[-1].goal_dim, levels[-1].action_dim, 64) if cfg.goal_return else None
         self._route_open = False  # the last route row waits for its attempt's outcome
@@ -466,8 +467,9 @@ class HierarchicalCollector(Collector):
                 subgoal = np.clip(subgoal, *box)
                 if not self._explore:  # a goal return's proposal (trainer's route_imitation) ...
                     label = subgoal
-                    if self.route_lookahead:  # ... or the route's subgoal route_lookahead m ahead of here
-                        label = np.clip(self.frontier.ahead(self._trace[self._steps], self.route_lookahead), *box)
+                    if self.route_lookahead or self.route_sight:  # ... or the route's, route_lookahead m ahead
+                        look = self.route_lookahead or self.frontier.lookahead
+                        label = np.clip(self.frontier.ahead(self._trace[self._steps], look, sight=self.route_sight), *box)
                     self._routes.add(state, goal, label, state, goal, 0.0, False, _HA, self._episode)
                     self._route_open = True  # "reached" is known after the attempt (_run_level)
                 return subgoal, False

@@ -42,12 +42,11 @@ RETURN_PATIENCE = 500
 # committed --explore-return runs.
 RETURN_SHRINK = False
 # Stop each of the return's subgoals at the last cell of route in straight sight over visited cells
-# (HierarchyConfig.return_sight). Why an option: W = 100 route-imitation seeds 3 and 4 ended at
-# greedy success 0.56 / 0.68, their top actors copying the routes' 10 m subgoals behind the short
-# wall south of the spiral's start; from their final checkpoints, the route rows relabelled with
-# sight and 3,000 actor steps (route_imitation 100): 8 / 8 greedy successes each, against 3 / 8 and
-# 4 / 8 with the rows' own 10 m labels; the median hop stays 9.3-9.4 m (docs/results.md, session 25).
-# False: the rule of the committed --explore-return runs.
+# (HierarchyConfig.return_sight; the levels below head straight for their subgoal). Measured on the
+# slow spiral with route imitation (W = 100, seed 3, to 480 episodes): the hops shorten at every
+# corner, the ~366 m route no longer fits the top level's 40 attempts, and 38 % of pi_g's training
+# episodes ended short of 5,000 actions without the goal (0 % without; docs/results.md, session 25).
+# ROUTE_SIGHT applies it to what the top actor imitates only. False: the committed runs' rule.
 RETURN_SIGHT = False
 # pi_g's return to the goal (HierarchyConfig.goal_return; needs explore_return's graph): once a
 # training episode has visited the end goal's cell, pi_g's training episodes route there the
@@ -78,6 +77,16 @@ ROUTE_ROWS_CHOICES = ("all", "reached")
 # 5 m ahead gave 7 of 8 greedy test episodes at the goal, against 3 of 8 with their own 10 m labels
 # (the same steps, states and test episodes; docs/results.md, session 24). 0: the committed runs'.
 ROUTE_LOOKAHEAD = 0.0
+# With ROUTE_IMITATION: a route row's subgoal is the last cell of that much route in straight sight
+# over visited cells (HierarchyConfig.route_sight), the return's own proposal unchanged. Why an option:
+# W = 100 seeds 3 and 4 end at greedy success 0.56 / 0.68, their top actors copying the routes' 10 m
+# subgoal behind the short wall south of the spiral's start; from their final checkpoints, the rows
+# relabelled with sight and 3,000 actor steps gave 8 / 8 greedy successes each (3 / 8 and 4 / 8 on
+# their own labels; seed 2: 5 / 8 against 7 / 8), the median hop still 9.3-9.4 m. Applied to the
+# returns themselves (RETURN_SIGHT) it shortens their hops at every corner and 38 % of pi_g's training
+# episodes ran out of the top level's 40 attempts (docs/results.md, session 25). False: the rule of
+# the committed route-imitation runs.
+ROUTE_SIGHT = False
 HIDDEN = (64, 64, 64)  # HAC: 3 x 64 ReLU
 GAMMA = 0.98  # HAC
 CHAC_ETA = 0.5  # CHAC: weight of the extrinsic reward

@@ -218,17 +218,19 @@ class FrontierReturn:
         self.final_stretch |= final
         return subgoal
 
-    def ahead(self, xy: np.ndarray, lookahead: float) -> np.ndarray | None:
+    def ahead(self, xy: np.ndarray, lookahead: float, *, sight: bool | None = None) -> np.ndarray | None:
         """The subgoal ``lookahead`` m of the current route ahead of ``xy``'s cell (the ``final`` one
-        where the target lies within it), without moving the return on; ``None`` without a route.
-        (A goal return's rows for ``route_imitation`` may be labelled at another lookahead than the
-        return's own.)"""
-        return None if self._distance is None else self._walk(self._cell_of(xy), lookahead)[0]
+        where the target lies within it; ``sight``, default the return's own: kept in sight as
+        the class says), without moving the return on; ``None`` without a route. (A goal return's
+        rows for ``route_imitation`` may be labelled otherwise than the return proposes.)"""
+        if self._distance is None:
+            return None
+        return self._walk(self._cell_of(xy), lookahead, self.sight if sight is None else sight)[0]
 
-    def _walk(self, c: int, lookahead: float) -> tuple[np.ndarray, bool]:
-        """The route's subgoal ``lookahead`` m ahead of cell ``c`` (``sight``: or the last cell before
-        that one in straight sight of ``c``), and whether it is the ``final`` one."""
-        if not self.sight:
+    def _walk(self, c: int, lookahead: float, sight: bool | None = None) -> tuple[np.ndarray, bool]:
+        """The route's subgoal ``lookahead`` m ahead of cell ``c`` (``sight``, default the return's own:
+        or the last cell before that one in straight sight of ``c``), and whether it is the ``final`` one."""
+        if not (self.sight if sight is None else sight):
             ahead = walk_ahead(self._distance, self._next, c, self._target, lookahead)
         else:  # walk_ahead's walk, stopped before the first cell out of sight (the next hop is always in sight)
             ahead, start = c, self._distance[c]

@@ -62,6 +62,9 @@ class HierarchyConfig:
         route_lookahead: with ``goal_return``, the subgoal a goal return's ``"route"`` row holds (what
             ``route_imitation`` imitates): the route's subgoal this many m ahead of the row's state
             (0: the one the return proposed, ``explore_return`` m ahead; this project's option).
+        route_sight: with ``goal_return``, a route row's subgoal is the last cell of that much route
+            (``route_lookahead``, or ``explore_return``) in straight sight over visited cells, the
+            return's own proposal unchanged (``FrontierReturn.ahead(sight=True)``; this project's option).
         explore_critic: pi_e's critic output, ``"sigmoid"`` (HAC's, the default) or
             ``"linear"`` (:class:`~hacx_torchrl.level.BoundedCritic`; this project's option).
         input_scale: the networks' inputs, ``"raw"`` (HAC's), ``"bounds"`` (coordinates
@@ -118,6 +121,7 @@ class HierarchyConfig:
     return_sight: bool = D.RETURN_SIGHT
     goal_return: bool = D.GOAL_RETURN
     route_lookahead: float = D.ROUTE_LOOKAHEAD
+    route_sight: bool = D.ROUTE_SIGHT
     explore_critic: str = D.EXPLORE_CRITIC
     input_scale: str = D.INPUT_SCALE
     goal_input: str = D.GOAL_INPUT
@@ -186,6 +190,9 @@ class HierarchyConfig:
                 or (self.route_lookahead and not self.goal_return):
             raise ValueError(f"HierarchyConfig.route_lookahead must be a finite number >= 0, > 0 only with goal_return "
                              f"(the routes it labels), got {self.route_lookahead!r} with goal_return {self.goal_return!r}")
+        if not isinstance(self.route_sight, bool) or (self.route_sight and not self.goal_return):
+            raise ValueError(f"HierarchyConfig.route_sight must be a bool, True only with goal_return (the routes it "
+                             f"labels), got {self.route_sight!r} with goal_return {self.goal_return!r}")
         if self.explore_critic not in D.EXPLORE_CRITICS:
             raise ValueError(f"HierarchyConfig.explore_critic: allowed values are {D.EXPLORE_CRITICS}, "
                              f"got {self.explore_critic!r}")

@@ -172,6 +172,9 @@ class RunConfig:
     route_lookahead: float = _field(D.ROUTE_LOOKAHEAD, "with --route-imitation, the subgoal it imitates at each "
                                     "proposal of a goal return: the route's, this many m ahead (0: the one the return "
                                     "proposed, --explore-return m ahead)", low=0.0)
+    route_sight: str = _field("on" if D.ROUTE_SIGHT else "off", "with --route-imitation, the subgoal it imitates "
+                              "stops at the last cell of that much route in straight sight over visited cells (the "
+                              "return's own proposal unchanged; off: wherever it lies)", choices=("off", "on"))
     collect: str = _field(D.COLLECT, "serial (HAC's: collect an episode, then learn from it) or ahead (the next "
                           "episode is collected in a second process while this one's updates run, with the actors "
                           "from before them: a one-episode policy lag, for a second core)", choices=D.COLLECTS)
@@ -224,6 +227,8 @@ class RunConfig:
             raise ConfigError("route_rows", f"{self.route_rows} needs --route-imitation > 0")
         if self.route_lookahead and not self.route_imitation:
             raise ConfigError("route_lookahead", "> 0 needs --route-imitation > 0 (the rows it labels)")
+        if self.route_sight == "on" and not self.route_imitation:
+            raise ConfigError("route_sight", "on needs --route-imitation > 0 (the rows it labels)")
         if self.explore_return and self.collect != "serial":
             raise ConfigError("explore_return", f"needs --collect serial (the graph of visited cells lives in the "
                                                 f"collector), got --collect {self.collect}")

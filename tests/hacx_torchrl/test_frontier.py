@@ -79,6 +79,7 @@ def test_sight_stops_each_subgoal_at_the_last_route_cell_seen_straight_over_visi
     # from the corner (0, 2): (2, 2) is seen along the top; (2, 1) is not ((1.75, 1.875) lies in (1, 1))
     assert f.subgoal(U[2], 10).tolist() == [2.5, 2.5]
     assert f.ahead(U[4], 4.0).tolist() == [2.5, 0.5]  # down the right column: the target itself
+    assert f.ahead(U[2], 4.0, sight=False).tolist() == [2.5, 0.5]  # sight is the caller's choice there
     blind = FrontierReturn(cell=1.0, lookahead=4.0, patience=100)
     blind.record(U, U)
     blind.plan(U[0], np.random.default_rng(0), target=6)
@@ -230,13 +231,13 @@ ROUND = np.array([[-3.5, y] for y in (2.5, 1.5, 0.5)] + [[x, -0.5] for x in np.a
 
 
 def _walled_collector(goal_return: bool, route_to: int = len(ROUND), random_action_prob: float = 0.0, calls=None,
-                      horizon=(40, 12), route_lookahead: float = 0.0):
+                      horizon=(40, 12), route_lookahead: float = 0.0, route_sight: bool = False):
     """pi_g's scripted top level proposes the end goal itself (into the wall); the graph holds
     ``ROUND[:route_to]``; ``calls`` collects the states level 0's actor is called in."""
     env = GoalEnv(hacx_envs.make_task("point", WALLED, random=0, speed=0.2, max_actions=600))
     agent = Hierarchy(preset("hacx", levels=2, horizon=list(horizon), tau=0.0, explore_return=2.0, goal_return=goal_return,
                              noise=0.0, random_action_prob=random_action_prob, subgoal_test_prob=0.0,
-                             route_lookahead=route_lookahead),
+                             route_lookahead=route_lookahead, route_sight=route_sight),
                       env.hierarchy_spec)
     calls = [] if calls is None else calls
 
@@ -353,6 +354,25 @@ def test_route_rows_hold_the_routes_subgoal_route_lookahead_m_ahead():
     assert any(not np.allclose(a, b) for a, b in zip(route["action"].numpy(), proposed))  # not the proposals
     with pytest.raises(ValueError, match="route_lookahead must be a finite number >= 0, > 0 only with goal_return"):
         preset("hacx", levels=2, explore_return=2.0, route_lookahead=4.0)
+
+
+def test_route_sight_keeps_the_route_rows_subgoals_in_straight_sight_and_the_proposals_as_they_were():
+    rows = {}
+    for sight in (False, True):
+        col = _walled_collector(goal_return=True, route_lookahead=4.0, route_sight=sight)
+        route = col.rollout()["route"]
+        rows[sight] = (np.floor(route["observation"].numpy()[:, :2]), route["action"].numpy()[:, :2])
+    cells, blind = rows[False]
+    assert np.array_equal(cells, rows[True][0])  # the same episode: only the labels differ
+    assert cells[[0, 1, 4]].tolist() == [[-5, 2], [-4, 0], [1, -1]]  # (-5, 2): off ROUND, nearest (-4, 2)
+    # 4 cells of ROUND on from (-4, 2), (-4, 0) and (1, -1) lie at (-2.5, -0.5), (-0.5, -0.5) and (3.5, 1.5);
+    # in sight: (-3.5, 2.5) -> (-2.5, -0.5) crosses (-3, 1), (-3.5, 0.5) -> (-2.5, -0.5) crosses (-3, 0) and
+    # (1.5, -0.5) -> (3.5, 0.5) crosses (2, 0), none of them on ROUND: each stops a cell or more earlier
+    np.testing.assert_allclose(blind[[0, 1, 4]], [[-2.5, -0.5], [-0.5, -0.5], [3.5, 1.5]], atol=1e-5)
+    np.testing.assert_allclose(rows[True][1][[0, 1, 4]], [[-3.5, -0.5], [-3.5, -0.5], [3.5, -0.5]], atol=1e-5)
+    np.testing.assert_allclose(rows[True][1][[2, 3, 5, 6]], blind[[2, 3, 5, 6]], atol=1e-5)  # straight runs, the goal
+    with pytest.raises(ValueError, match="route_sight must be a bool, True only with goal_return"):
+        preset("hacx", levels=2, explore_return=2.0, route_sight=True)
 
 
 def test_pi_es_returns_are_not_route_rows():

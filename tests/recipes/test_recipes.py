@@ -210,6 +210,12 @@ def test_noise_random_and_pretrain_flags_reach_the_run(tmp_path):
                                                            "on", "--route-imitation", "0.5", "--route-lookahead", "5"]),
                                 "reacher")
     assert build_run(ahead, str(tmp_path / "ahead")).collector.route_lookahead == 5.0
+    assert not t.collector.route_sight and not D.ROUTE_SIGHT  # wherever the lookahead's cell lies, by default
+    [sight] = configs_from_args(parser, parser.parse_args(["--walker", "point", "--explore-return", "10", "--goal-return",
+                                                           "on", "--route-imitation", "0.5", "--route-sight", "on"]),
+                                "reacher")
+    col = build_run(sight, str(tmp_path / "sight")).collector
+    assert col.route_sight and not col.frontier.sight  # the rows' labels only, not the returns' proposals
     assert build_run(defaults, str(tmp_path / "default")).learners[0].loss.action_l2 == D.ACTION_L2 == 0.0  # HAC's
     assert build_run(defaults, str(tmp_path / "default")).learners[1].loss.preact_l2 == D.PREACT_L2 == 0.0  # HAC's
     assert build_run(defaults, str(tmp_path / "default")).learners[1].loss.target_margin == D.TARGET_MARGIN == 0.0
