@@ -83,8 +83,8 @@ ROUTE_LOOKAHEAD = 0.0
 # subgoal behind the short wall south of the spiral's start; from their final checkpoints, the rows
 # relabelled with sight and 3,000 actor steps gave 8 / 8 greedy successes each (3 / 8 and 4 / 8 on
 # their own labels; seed 2: 5 / 8 against 7 / 8), the median hop still 9.3-9.4 m. In full runs
-# (seeds 0 / 3 / 4) it did not carry over: final success 0.08 / 0.92 / 0.92 against 1.00 / 0.56 /
-# 0.68 without, and a lower mean over the evaluations on each seed (docs/results.md, session 25).
+# (seeds 0 / 1 / 3 / 4) it did not carry over: final success 0.08 / 0.62 / 0.92 / 0.92 against 1.00 /
+# 1.00 / 0.56 / 0.68 without, and a lower mean over the evaluations on each seed (docs/results.md, session 25).
 # Applied to the returns themselves (RETURN_SIGHT) it shortens their hops at every corner and 38 % of
 # pi_g's training episodes ran out of the top level's 40 attempts. False: the committed runs' rule.
 ROUTE_SIGHT = False
