@@ -19,7 +19,7 @@ critic). The return's target is a visited cell drawn with Go-Explore's count wei
 from __future__ import annotations
 
 import heapq
-from typing import Mapping, Sequence
+from typing import Callable, Mapping, Sequence
 
 import numpy as np
 import torch
@@ -46,12 +46,17 @@ def shortest_paths(edges: Sequence[Mapping[int, float]], source: int) -> tuple[n
     return dist, nxt, hops
 
 
-def walk_ahead(distance: np.ndarray, next_hop: np.ndarray, cell: int, target: int, lookahead: float) -> int:
+def walk_ahead(distance: np.ndarray, next_hop: np.ndarray, cell: int, target: int, lookahead: float,
+               sees: Callable[[int], bool] | None = None) -> int:
     """The first node on ``cell``'s shortest way to ``target`` at least ``lookahead`` closer to it
-    (or ``target``), with ``distance`` / ``next_hop`` from :func:`shortest_paths` from ``target``."""
-    start = distance[cell]
+    (or ``target``), with ``distance`` / ``next_hop`` from :func:`shortest_paths` from ``target``;
+    ``sees``: the walk stops before the first node after the next hop that it rejects."""
+    start, first = distance[cell], cell
     while cell != target and start - distance[cell] < lookahead:
-        cell = int(next_hop[cell])
+        nxt = int(next_hop[cell])
+        if sees is not None and cell != first and not sees(nxt):
+            break
+        cell = nxt
     return cell
 
 
@@ -223,22 +228,13 @@ class FrontierReturn:
         where the target lies within it; ``sight``, default the return's own: kept in sight as
         the class says), without moving the return on; ``None`` without a route. (A goal return's
         rows for ``route_imitation`` may be labelled otherwise than the return proposes.)"""
-        if self._distance is None:
-            return None
-        return self._walk(self._cell_of(xy), lookahead, self.sight if sight is None else sight)[0]
+        return None if self._distance is None else self._walk(self._cell_of(xy), lookahead, sight)[0]
 
     def _walk(self, c: int, lookahead: float, sight: bool | None = None) -> tuple[np.ndarray, bool]:
         """The route's subgoal ``lookahead`` m ahead of cell ``c`` (``sight``, default the return's own:
         or the last cell before that one in straight sight of ``c``), and whether it is the ``final`` one."""
-        if not (self.sight if sight is None else sight):
-            ahead = walk_ahead(self._distance, self._next, c, self._target, lookahead)
-        else:  # walk_ahead's walk, stopped before the first cell out of sight (the next hop is always in sight)
-            ahead, start = c, self._distance[c]
-            while ahead != self._target and start - self._distance[ahead] < lookahead:
-                nxt = int(self._next[ahead])
-                if ahead != c and not self.in_sight(c, nxt):
-                    break
-                ahead = nxt
+        sees = (lambda b: self.in_sight(c, b)) if (self.sight if sight is None else sight) else None
+        ahead = walk_ahead(self._distance, self._next, c, self._target, lookahead, sees)
         if ahead == self._target and self._final is not None:
             return self._final.copy(), True
         return self.rest(ahead), False
