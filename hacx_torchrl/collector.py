@@ -266,13 +266,6 @@ class HierarchicalCollector(Collector):
         # a goal return's top-level proposals (state, end goal, subgoal): the batch's "route" rows
         self._routes = _TransitionStore(obs_dim, levels[-1].goal_dim, levels[-1].action_dim, 64) if cfg.goal_return else None
         self._route_open = False  # the last route row waits for its attempt's outcome
-        # test_shrink: the greedy top level's hop halves per missed attempt (its end-goal coordinates)
-        self.test_shrink = cfg.test_shrink
-        if self.test_shrink and self._end_in_sub is None:
-            raise ValueError(f"HierarchicalCollector: test_shrink needs the end goal's coordinates "
-                             f"{end.names or end.dim} among the subgoal's {sub.names or sub.dim}")
-        if self._end_in_sub is not None:
-            self._min_hop = 2.0 * float(np.max(np.asarray(sub.threshold)[self._end_in_sub]))
 
     @property
     def test_mode(self) -> bool:
@@ -424,7 +417,6 @@ class HierarchicalCollector(Collector):
         self._steps = 0
         self._success = False
         self._test = test
-        self._misses = 0  # test_shrink: the top level's consecutive missed attempts
         self._explore = (not test) and self._explorer is not None and self._rng.random() < self.tau
         self._trace = np.empty((self.max_actions + 1, self._end_goal.shape[0]))
         self._trace[0] = self.proj_end(state)
@@ -491,10 +483,7 @@ class HierarchicalCollector(Collector):
         else:
             actor = self._actors[i]
         if self._test or subgoal_test:
-            action = actor(state, goal)
-            if self._misses and i == self.k - 1 and self._test:
-                action = self._shrink(state, action)
-            return action, subgoal_test
+            return actor(state, goal), subgoal_test
         rng = self._rng
         low, high = action_box(state, self.low[i], self.high[i], self.box[i])
         if rng.random() < self.random_prob[i]:
@@ -503,18 +492,6 @@ class HierarchicalCollector(Collector):
             action = actor(state, goal) + rng.normal(0.0, self.noise_std[i])
             action = np.clip(action, low, high)
         return action, bool(rng.random() < self.test_prob)
-
-    def _shrink(self, state: np.ndarray, subgoal: np.ndarray) -> np.ndarray:
-        """test_shrink: the subgoal's end-goal coordinates pulled towards the state's, 1 / 2**misses of the hop."""
-        pos = self._end_in_sub
-        here = self.proj_sub(state)[pos]
-        hop = subgoal[pos] - here
-        length = float(np.linalg.norm(hop))
-        if length <= self._min_hop:
-            return subgoal
-        out = subgoal.copy()
-        out[pos] = here + hop * max(0.5 ** self._misses, self._min_hop / length)
-        return out
 
     def _step(self, action: np.ndarray) -> np.ndarray:
         state = self.goal_env.step_numpy(action)
@@ -565,8 +542,6 @@ class HierarchicalCollector(Collector):
                 if self._route_open and top:  # did the levels below reach the route's subgoal?
                     self._routes.no_bootstrap[self._routes.n - 1] = self._status[i - 1]
                     self._route_open = False
-                if top and test and self.test_shrink:
-                    self._misses = 0 if self._status[i - 1] else self._misses + 1
             else:
                 next_state = self._step(action)
             attempts += 1

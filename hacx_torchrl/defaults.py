@@ -88,12 +88,6 @@ ROUTE_LOOKAHEAD = 0.0
 # Applied to the returns themselves (RETURN_SIGHT) it shortens their hops at every corner and 38 % of
 # pi_g's training episodes ran out of the top level's 40 attempts. False: the committed runs' rule.
 ROUTE_SIGHT = False
-# The greedy top level halves its hop after each missed attempt in test episodes
-# (HierarchyConfig.test_shrink), as the training returns do (RETURN_SHRINK). Why an option: the top
-# actor that imitates the returns copies their full hops, and where the levels below miss one from
-# a state it re-proposes the same hop from about the same state for the rest of the episode
-# (W = 100 seed 3 at 900 episodes; docs/results.md, session 26). False: HAC's greedy top level.
-TEST_SHRINK = False
 HIDDEN = (64, 64, 64)  # HAC: 3 x 64 ReLU
 GAMMA = 0.98  # HAC
 CHAC_ETA = 0.5  # CHAC: weight of the extrinsic reward

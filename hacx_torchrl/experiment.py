@@ -162,7 +162,7 @@ def build_run(config: RunConfig, run_dir: str, *, progress: bool = True, device:
                  "explore_return": config.explore_return, "goal_return": config.goal_return == "on",
                  "return_patience": config.return_patience, "return_shrink": config.return_shrink == "on",
                  "return_sight": config.return_sight == "on", "route_lookahead": config.route_lookahead,
-                 "route_sight": config.route_sight == "on", "test_shrink": config.test_shrink == "on"}
+                 "route_sight": config.route_sight == "on"}
     if config.noise is not None:
         overrides["noise"] = config.noise[0] if len(config.noise) == 1 else list(config.noise)
     if config.random_action_prob is not None:

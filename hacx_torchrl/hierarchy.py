@@ -65,11 +65,6 @@ class HierarchyConfig:
         route_sight: with ``goal_return``, a route row's subgoal is the last cell of that much route
             (``route_lookahead``, or ``explore_return``) in straight sight over visited cells, the
             return's own proposal unchanged (``FrontierReturn.ahead(sight=True)``; this project's option).
-        test_shrink: in test episodes, after each attempt of the top level whose subgoal the levels
-            below missed, its next subgoal's end-goal coordinates lie half as far from the state's as
-            its actor proposes (a quarter after two misses, ...; never nearer than twice the
-            subgoal threshold), the full hop again after a reached attempt: the greedy counterpart
-            of ``return_shrink`` (levels > 1; this project's option).
         explore_critic: pi_e's critic output, ``"sigmoid"`` (HAC's, the default) or
             ``"linear"`` (:class:`~hacx_torchrl.level.BoundedCritic`; this project's option).
         input_scale: the networks' inputs, ``"raw"`` (HAC's), ``"bounds"`` (coordinates
@@ -127,7 +122,6 @@ class HierarchyConfig:
     goal_return: bool = D.GOAL_RETURN
     route_lookahead: float = D.ROUTE_LOOKAHEAD
     route_sight: bool = D.ROUTE_SIGHT
-    test_shrink: bool = D.TEST_SHRINK
     explore_critic: str = D.EXPLORE_CRITIC
     input_scale: str = D.INPUT_SCALE
     goal_input: str = D.GOAL_INPUT
@@ -199,9 +193,6 @@ class HierarchyConfig:
         if not isinstance(self.route_sight, bool) or (self.route_sight and not self.goal_return):
             raise ValueError(f"HierarchyConfig.route_sight must be a bool, True only with goal_return (the routes it "
                              f"labels), got {self.route_sight!r} with goal_return {self.goal_return!r}")
-        if not isinstance(self.test_shrink, bool) or (self.test_shrink and self.levels < 2):
-            raise ValueError(f"HierarchyConfig.test_shrink must be a bool, True only with levels > 1 (a top level "
-                             f"proposing subgoals), got {self.test_shrink!r} with {self.levels} levels")
         if self.explore_critic not in D.EXPLORE_CRITICS:
             raise ValueError(f"HierarchyConfig.explore_critic: allowed values are {D.EXPLORE_CRITICS}, "
                              f"got {self.explore_critic!r}")

@@ -175,9 +175,6 @@ class RunConfig:
     route_sight: str = _field("on" if D.ROUTE_SIGHT else "off", "with --route-imitation, the subgoal it imitates "
                               "stops at the last cell of that much route in straight sight over visited cells (the "
                               "return's own proposal unchanged; off: wherever it lies)", choices=("off", "on"))
-    test_shrink: str = _field("on" if D.TEST_SHRINK else "off", "in test episodes the greedy top level halves its "
-                              "hop after each attempt whose subgoal the levels below missed (the full hop again after "
-                              "a reached one; off: HAC's greedy top level)", choices=("off", "on"))
     collect: str = _field(D.COLLECT, "serial (HAC's: collect an episode, then learn from it) or ahead (the next "
                           "episode is collected in a second process while this one's updates run, with the actors "
                           "from before them: a one-episode policy lag, for a second core)", choices=D.COLLECTS)
@@ -232,8 +229,6 @@ class RunConfig:
             raise ConfigError("route_lookahead", "> 0 needs --route-imitation > 0 (the rows it labels)")
         if self.route_sight == "on" and not self.route_imitation:
             raise ConfigError("route_sight", "on needs --route-imitation > 0 (the rows it labels)")
-        if self.test_shrink == "on" and levels == 1:
-            raise ConfigError("test_shrink", "on needs --levels > 1 (a top level proposing subgoals)")
         if self.explore_return and self.collect != "serial":
             raise ConfigError("explore_return", f"needs --collect serial (the graph of visited cells lives in the "
                                                 f"collector), got --collect {self.collect}")

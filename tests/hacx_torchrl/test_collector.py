@@ -161,41 +161,6 @@ def test_test_mode_is_greedy_and_top_level_unlimited():
     assert ep["steps"].tolist() == [5, 5]  # 0.5 per step; |3 - 2.5| <= 0.5 after 5 steps
 
 
-def _proposals(shrink: bool, top, test: bool = True, speed: float = 0.6):
-    """The top level's subgoal at each action (the bottom's goal), actions, success; the bottom moves +speed."""
-    spec = line_spec(max_actions=10)
-    cfg = HierarchyConfig(levels=2, horizon=[2, 2], noise=0.0, random_action_prob=0.0, subgoal_test_prob=0.0,
-                          num_replay_goals=1, exploration="none", test_shrink=shrink)
-    agent = Hierarchy(cfg, spec)
-    col = HierarchicalCollector(GoalEnv(LineEnv(goal=3.0), spec=spec), agent, frames_per_batch=1, total_frames=-1)
-    seen = []
-    bottom = scripted(lambda s, g: (seen.append(round(float(g[0]), 6)), speed)[1])
-    agent.numpy_actors = lambda: ([bottom, scripted(top)], None)
-    ep = col.evaluate(1) if test else col.rollout()["episodes"]
-    return seen, ep["steps"].item(), ep["success"].item()
-
-
-def test_test_shrink_halves_the_greedy_top_hop_after_each_miss():
-    # x + 2 from 0: the bottom reaches 1.2 in H0 = 2 actions, |1.2 - 2| > 0.5: missed. Without the
-    # rule the top proposes 1.2 + 2 = 3.2 (missed at 2.4), then 4.4; the episode ends at x = 3.0.
-    assert _proposals(False, lambda s, g: s + 2.0) == ([2.0, 2.0, 3.2, 3.2, 4.4], 5, True)
-    # with it: 1.2 + 2 / 2 = 2.2, reached at 1.8 (|0.4| <= 0.5) after one action; full hop again: 3.8
-    assert _proposals(True, lambda s, g: s + 2.0) == ([2.0, 2.0, 2.2, 3.8, 3.8], 5, True)
-    # x + 4: missed at 1.2, then 1.2 + 4 / 2 = 3.2 missed at 2.4, then 2.4 + 4 / 4 = 3.4 (hop 1.0 =
-    # twice the threshold, the floor); the end goal 3.0 is reached on the way
-    assert _proposals(True, lambda s, g: s + 4.0) == ([4.0, 4.0, 3.2, 3.2, 3.4], 5, True)
-    # the floor: +0.1 per action misses every hop; from 0.4 a quarter of the 3 m hop (0.75) is below
-    # twice the threshold, so the hop is 1.0: 1.4, then 1.6 from 0.6 and 1.8 from 0.8
-    assert _proposals(True, lambda s, g: s + 3.0, speed=0.1) == (
-        [3.0, 3.0, 1.7, 1.7, 1.4, 1.4, 1.6, 1.6, 1.8, 1.8], 10, False)
-
-
-def test_test_shrink_leaves_training_episodes_and_needs_a_top_level():
-    assert _proposals(True, lambda s, g: s + 4.0, test=False) == ([4.0, 4.0, 5.2, 5.2], 4, False)  # H1 = 2 attempts
-    with pytest.raises(ValueError, match="test_shrink must be a bool, True only with levels > 1"):
-        HierarchyConfig(levels=1, test_shrink=True)
-
-
 def test_training_top_level_limited_to_H():
     col = make(top=lambda s, g: s + 0.5, bottom=lambda s, g: 0.5, H=(1, 1), max_actions=20)
     ep = col.rollout()["episodes"]

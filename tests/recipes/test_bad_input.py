@@ -64,8 +64,6 @@ TRAINING_CASES = [
     (["--return-shrink", "on"], "--return-shrink applies with --explore-return > 0 only"),
     (["--return-sight", "on"], "--return-sight applies with --explore-return > 0 only"),
     (["--explore-return", "10", "--goal-return", "on", "--route-sight", "on"], "--route-sight on needs --route-imitation > 0"),
-    (["--method", "rnd", "--levels", "1", "--test-shrink", "on"], "--test-shrink on needs --levels > 1"),
-    (["--test-shrink", "yes"], "--test-shrink"),
     (["--explore-return", "10", "--return-sight", "yes"], "--return-sight: invalid choice: 'yes' (choose from 'off', 'on')"),
     (["--return-patience", "900"], "--return-patience applies with --explore-return > 0 only"),
     (["--explore-return", "10", "--return-patience", "0"], "--return-patience must be >= 1"),

@@ -216,9 +216,6 @@ def test_noise_random_and_pretrain_flags_reach_the_run(tmp_path):
                                 "reacher")
     col = build_run(sight, str(tmp_path / "sight")).collector
     assert col.route_sight and not col.frontier.sight  # the rows' labels only, not the returns' proposals
-    assert not t.collector.test_shrink and not D.TEST_SHRINK  # HAC's greedy top level, by default
-    [shrink] = configs_from_args(parser, parser.parse_args(["--walker", "point", "--test-shrink", "on"]), "reacher")
-    assert build_run(shrink, str(tmp_path / "shrink")).collector.test_shrink
     assert build_run(defaults, str(tmp_path / "default")).learners[0].loss.action_l2 == D.ACTION_L2 == 0.0  # HAC's
     assert build_run(defaults, str(tmp_path / "default")).learners[1].loss.preact_l2 == D.PREACT_L2 == 0.0  # HAC's
     assert build_run(defaults, str(tmp_path / "default")).learners[1].loss.target_margin == D.TARGET_MARGIN == 0.0
