@@ -260,7 +260,8 @@ class HierarchicalCollector(Collector):
                                            rest_dims=[j for j, n in enumerate(names) if n.startswith("v")],
                                            shrink=cfg.return_shrink, sight=cfg.return_sight)
             self._sub_trace = np.empty((self.max_actions + 1, spec.subgoal.dim))
-        self.goal_return = cfg.goal_return  # ... and so do pi_g's, to the goal's cell once visited
+        self.goal_return = cfg.goal_return  # ... and so do pi_g's, to the goal's cell once visited ...
+        self.goal_share = cfg.goal_return_share  # ... this share of them
         self.route_lookahead = cfg.route_lookahead  # their route rows' subgoals (0: the return's own) ...
         self.route_sight = cfg.route_sight  # ... kept in straight sight over visited cells
         # a goal return's top-level proposals (state, end goal, subgoal): the batch's "route" rows
@@ -428,7 +429,8 @@ class HierarchicalCollector(Collector):
             self._return = [np.nan, np.nan, 0]  # return_distance, return_gap, return_steps
             if self._explore and len(frontier):  # (never in test episodes)
                 self._return[0] = frontier.plan(self._trace[0], self._rng)
-            elif self.goal_return and not test and (goal := frontier.visited_cell(self._end_goal)) is not None:
+            elif self.goal_return and not test and (self.goal_share == 1 or self._rng.random() < self.goal_share) \
+                    and (goal := frontier.visited_cell(self._end_goal)) is not None:
                 final = None  # pi_g: to the goal's cell, the end goal itself the last subgoal
                 if self._end_in_sub is not None:
                     final = frontier.rest(goal)

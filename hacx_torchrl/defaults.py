@@ -55,6 +55,14 @@ RETURN_SIGHT = False
 # 32-59 times by 600-1,000 episodes, yet its greedy test never did: under that fixed goal the top
 # critic is -H for every subgoal (docs/results.md, "What the top critic ranks"). False: the paper's pi_g.
 GOAL_RETURN = False
+# With GOAL_RETURN: the share of pi_g's training episodes that route to the visited goal
+# (HierarchyConfig.goal_return_share); the others are the paper's pi_g, acting with noise and
+# subgoal tests from the start. Why an option: with every pi_g episode routed, pi_g's top actor
+# never acts in training once the goal's cell was visited, so its own proposals are never tested;
+# W = 100 seed 3's greedy episodes at 900 stop at (0.5, -1.2), its top re-proposing (0.3, -6.8)
+# behind the short wall until the actions run out (docs/results.md, session 26). 1.0: the
+# committed --goal-return runs (and no extra random draw, so they reproduce).
+GOAL_RETURN_SHARE = 1.0
 # With GOAL_RETURN: the weight of pi_g's top actor imitating a goal return's subgoals
 # (TrainerConfig.route_imitation; squared distance in subgoal units). Why an option: with the goal
 # return, greedy pi_g still never reached the spiral's goal, its top critic rating untried subgoals

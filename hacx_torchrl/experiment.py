@@ -160,6 +160,7 @@ def build_run(config: RunConfig, run_dir: str, *, progress: bool = True, device:
                  "penalty_goals": config.penalty_goals, "critic_heads": config.critic_heads,
                  "policy_search": config.policy_search, "search_target": config.search_target,
                  "explore_return": config.explore_return, "goal_return": config.goal_return == "on",
+                 "goal_return_share": config.goal_return_share,
                  "return_patience": config.return_patience, "return_shrink": config.return_shrink == "on",
                  "return_sight": config.return_sight == "on", "route_lookahead": config.route_lookahead,
                  "route_sight": config.route_sight == "on"}

@@ -59,6 +59,8 @@ class HierarchyConfig:
             graph to the end goal's cell once one was visited, the end goal itself the last
             subgoal, the levels below exploring on that last stretch (test episodes never route;
             this project's option).
+        goal_return_share: with ``goal_return``, the probability that a pi_g training episode routes to
+            the visited goal (the others act as the paper's pi_g; this project's option).
         route_lookahead: with ``goal_return``, the subgoal a goal return's ``"route"`` row holds (what
             ``route_imitation`` imitates): the route's subgoal this many m ahead of the row's state
             (0: the one the return proposed, ``explore_return`` m ahead; this project's option).
@@ -120,6 +122,7 @@ class HierarchyConfig:
     return_shrink: bool = D.RETURN_SHRINK
     return_sight: bool = D.RETURN_SIGHT
     goal_return: bool = D.GOAL_RETURN
+    goal_return_share: float = D.GOAL_RETURN_SHARE
     route_lookahead: float = D.ROUTE_LOOKAHEAD
     route_sight: bool = D.ROUTE_SIGHT
     explore_critic: str = D.EXPLORE_CRITIC
@@ -186,6 +189,11 @@ class HierarchyConfig:
         if not isinstance(self.goal_return, bool) or (self.goal_return and not self.explore_return):
             raise ValueError(f"HierarchyConfig.goal_return must be a bool, True only with explore_return > 0 (the "
                              f"graph it routes over), got {self.goal_return!r} with explore_return {self.explore_return!r}")
+        if not _is_real(self.goal_return_share) or not 0 < self.goal_return_share <= 1 \
+                or (self.goal_return_share != 1 and not self.goal_return):
+            raise ValueError(f"HierarchyConfig.goal_return_share must be a number in (0, 1], < 1 only with goal_return "
+                             f"(the episodes it shares), got {self.goal_return_share!r} with goal_return "
+                             f"{self.goal_return!r}")
         if not _is_real(self.route_lookahead) or not math.isfinite(self.route_lookahead) or self.route_lookahead < 0 \
                 or (self.route_lookahead and not self.goal_return):
             raise ValueError(f"HierarchyConfig.route_lookahead must be a finite number >= 0, > 0 only with goal_return "

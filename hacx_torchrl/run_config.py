@@ -164,6 +164,9 @@ class RunConfig:
     goal_return: str = _field("on" if D.GOAL_RETURN else "off", "with --explore-return, pi_g's training episodes "
                               "first route the same way to the end goal's cell once one was visited (off: the "
                               "paper's pi_g)", choices=("off", "on"))
+    goal_return_share: float = _field(D.GOAL_RETURN_SHARE, "with --goal-return on, the share of pi_g's training "
+                                      "episodes that route to the visited goal (the others: the paper's pi_g)",
+                                      low=0.0, high=1.0)
     route_imitation: float = _field(D.ROUTE_IMITATION, "with --goal-return on, the weight of pi_g's top actor "
                                     "imitating the goal returns' subgoals (squared distance in m, added to its DDPG "
                                     "loss; 0: off, the paper's actor)", low=0.0)
@@ -221,6 +224,10 @@ class RunConfig:
                     raise ConfigError(name, "applies with --explore-return > 0 only")
         if self.goal_return == "on" and not self.explore_return:
             raise ConfigError("goal_return", "on needs --explore-return > 0 (the graph of visited cells it routes over)")
+        if self.goal_return_share != D.GOAL_RETURN_SHARE and self.goal_return != "on":
+            raise ConfigError("goal_return_share", "applies with --goal-return on only")
+        if self.goal_return_share == 0:
+            raise ConfigError("goal_return_share", "must be > 0 (0: --goal-return off)")
         if self.route_imitation and self.goal_return != "on":
             raise ConfigError("route_imitation", "> 0 needs --goal-return on (the routes it imitates)")
         if self.route_rows != D.ROUTE_ROWS and not self.route_imitation:

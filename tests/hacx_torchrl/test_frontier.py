@@ -231,13 +231,15 @@ ROUND = np.array([[-3.5, y] for y in (2.5, 1.5, 0.5)] + [[x, -0.5] for x in np.a
 
 
 def _walled_collector(goal_return: bool, route_to: int = len(ROUND), random_action_prob: float = 0.0, calls=None,
-                      horizon=(40, 12), route_lookahead: float = 0.0, route_sight: bool = False):
+                      horizon=(40, 12), route_lookahead: float = 0.0, route_sight: bool = False,
+                      goal_return_share: float = 1.0):
     """pi_g's scripted top level proposes the end goal itself (into the wall); the graph holds
     ``ROUND[:route_to]``; ``calls`` collects the states level 0's actor is called in."""
     env = GoalEnv(hacx_envs.make_task("point", WALLED, random=0, speed=0.2, max_actions=600))
     agent = Hierarchy(preset("hacx", levels=2, horizon=list(horizon), tau=0.0, explore_return=2.0, goal_return=goal_return,
                              noise=0.0, random_action_prob=random_action_prob, subgoal_test_prob=0.0,
-                             route_lookahead=route_lookahead, route_sight=route_sight),
+                             route_lookahead=route_lookahead, route_sight=route_sight,
+                             goal_return_share=goal_return_share),
                       env.hierarchy_spec)
     calls = [] if calls is None else calls
 
@@ -264,6 +266,27 @@ def test_goal_return_routes_pi_gs_training_episodes_round_the_wall_to_the_visite
     # no return before a training episode has visited the goal's cell
     half = _walled_collector(goal_return=True, route_to=10).rollout()["episodes"]
     assert np.isnan(float(half["return_distance"][0])) and not bool(half["success"][0])
+
+
+def test_goal_return_share_routes_that_share_of_pi_gs_episodes_and_one_draws_nothing():
+    def routed(share, n=12):
+        col = _walled_collector(goal_return=True, goal_return_share=share)
+        col.set_seed(3)
+        eps = [col.rollout()["episodes"] for _ in range(n)]
+        return [not np.isnan(float(e["return_distance"][0])) for e in eps], [float(e["closest_distance"][0]) for e in eps]
+
+    every, closest = routed(1.0)
+    assert all(every)
+    half, _ = routed(0.5)
+    assert 2 <= sum(half) <= 10, half  # 12 draws at 0.5: outside [2, 10] with probability 0.6 %
+    # share 1 draws no random number: the same episodes as before the option existed
+    col = _walled_collector(goal_return=True)
+    col.set_seed(3)
+    assert [float(col.rollout()["episodes"]["closest_distance"][0]) for _ in range(12)] == closest
+    with pytest.raises(ValueError, match="goal_return_share must be a number in \\(0, 1\\], < 1 only with goal_return"):
+        preset("hacx", levels=2, explore_return=2.0, goal_return_share=0.5)
+    with pytest.raises(ValueError, match="goal_return_share must be a number in"):
+        preset("hacx", levels=2, explore_return=2.0, goal_return=True, goal_return_share=0.0)
 
 
 def test_the_levels_below_follow_a_goal_return_greedily_then_explore_on_its_last_stretch():

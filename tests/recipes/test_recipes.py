@@ -216,6 +216,10 @@ def test_noise_random_and_pretrain_flags_reach_the_run(tmp_path):
                                 "reacher")
     col = build_run(sight, str(tmp_path / "sight")).collector
     assert col.route_sight and not col.frontier.sight  # the rows' labels only, not the returns' proposals
+    assert t.collector.goal_share == D.GOAL_RETURN_SHARE == 1.0  # every pi_g episode routes, by default
+    [share] = configs_from_args(parser, parser.parse_args(["--walker", "point", "--explore-return", "10", "--goal-return",
+                                                           "on", "--goal-return-share", "0.5"]), "reacher")
+    assert build_run(share, str(tmp_path / "share")).collector.goal_share == 0.5
     assert build_run(defaults, str(tmp_path / "default")).learners[0].loss.action_l2 == D.ACTION_L2 == 0.0  # HAC's
     assert build_run(defaults, str(tmp_path / "default")).learners[1].loss.preact_l2 == D.PREACT_L2 == 0.0  # HAC's
     assert build_run(defaults, str(tmp_path / "default")).learners[1].loss.target_margin == D.TARGET_MARGIN == 0.0
