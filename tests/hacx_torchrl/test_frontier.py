@@ -279,10 +279,29 @@ def test_goal_return_share_routes_that_share_of_pi_gs_episodes_and_one_draws_not
     assert all(every)
     half, _ = routed(0.5)
     assert 2 <= sum(half) <= 10, half  # 12 draws at 0.5: outside [2, 10] with probability 0.6 %
-    # share 1 draws no random number: the same episodes as before the option existed
-    col = _walled_collector(goal_return=True)
-    col.set_seed(3)
-    assert [float(col.rollout()["episodes"]["closest_distance"][0]) for _ in range(12)] == closest
+    assert closest == routed(1.0)[1]  # the same seed, the same episodes
+
+    # share 1 draws no random number (the committed runs reproduce); any share < 1 draws one per pi_g
+    # episode. The scripted episode acts the same whatever the draws (no noise), so only the count differs.
+    def draws(share):
+        col = _walled_collector(goal_return=True, goal_return_share=share)
+        col.set_seed(3)
+        rng, n = col._rng, [0]
+
+        class Counting:  # forwards to the collector's generator, counting random() calls
+            def random(self, *a, **k):
+                n[0] += 1
+                return rng.random(*a, **k)
+
+            def __getattr__(self, name):
+                return getattr(rng, name)
+
+        col._rng = Counting()
+        ep = col.rollout()["episodes"]
+        assert not np.isnan(float(ep["return_distance"][0]))  # routed either way
+        return n[0]
+
+    assert draws(1 - 1e-12) == draws(1.0) + 1
     with pytest.raises(ValueError, match="goal_return_share must be a number in \\(0, 1\\], < 1 only with goal_return"):
         preset("hacx", levels=2, explore_return=2.0, goal_return_share=0.5)
     with pytest.raises(ValueError, match="goal_return_share must be a number in"):
