@@ -17,7 +17,8 @@ Per method (3-level HAC, 4-level HACx), rounds alternate the versions' order; in
 ``(learn_threads=2)`` rows repeat the one-run case with the new code's levels' updates in
 two threads; ``(collect ahead)`` rows run the new code with ``--collect ahead`` (the next
 episode collected in a second process while this one's updates run: a one-episode policy
-lag, so its episodes differ from the others'). Each ``run N`` is one ``Trainer.train`` call,
+lag, so its episodes differ from the others'); ``(collect ahead, learn_threads=2)`` both (one run
+only: the collector process and the two learn threads share the machine's two cores). Each ``run N`` is one ``Trainer.train`` call,
 whose first episode cannot overlap with anything: ahead's rate is measured with that cost.
 The other workers of the same seed train identically (the new update path gives the old
 one's parameters), so they do the same work; the script checks it by comparing the
@@ -175,10 +176,10 @@ def run_together(workers: list[Worker], n: int) -> list[dict]:
 
 def bench_method(method: str, baseline: str, rounds: int, episodes: int, pause: list[int]) -> tuple[list, dict]:
     versions = {"baseline": (baseline, None, None), "new": (str(ROOT), 1, None), "new2": (str(ROOT), 2, None),
-                "ahead": (str(ROOT), 1, "ahead")}
-    # new2 only in the one-run case: there the second core is free for the levels' threads
+                "ahead": (str(ROOT), 1, "ahead"), "ahead2": (str(ROOT), 2, "ahead")}
+    one_only = ("new2", "ahead2")  # one-run case only: there the second core is free for the levels' threads
     workers = {(v, s): Worker(code, method, s, lt, c) for v, (code, lt, c) in versions.items() for s in (0, 1)
-               if s == 0 or v != "new2"}
+               if s == 0 or v not in one_only}
     try:
         for w in workers.values():
             w.read()  # ready
@@ -188,7 +189,7 @@ def bench_method(method: str, baseline: str, rounds: int, episodes: int, pause: 
         for r in range(rounds):
             order = list(versions) if r % 2 == 0 else list(reversed(versions))
             one = {v: run_together([workers[v, 0]], episodes)[0] for v in order}
-            two = {v: run_together([workers[v, 0], workers[v, 1]], episodes) for v in order if v != "new2"}
+            two = {v: run_together([workers[v, 0], workers[v, 1]], episodes) for v in order if v not in one_only}
             for v in versions:
                 # new2 skips the two-run case: its history matches the others' only up to round 0's one run
                 if v != "new2" or r == 0:
@@ -200,12 +201,12 @@ def bench_method(method: str, baseline: str, rounds: int, episodes: int, pause: 
             eph2 = {v: statistics.mean(3600 * episodes / x["seconds"] for x in two[v]) for v in two}
             for case, rate in (("one run", eph), ("two runs, per run", eph2)):
                 for v, label in (("new", " (learn_threads=1)"), ("new2", " (learn_threads=2)"),
-                                 ("ahead", " (collect ahead)")):
+                                 ("ahead", " (collect ahead)"), ("ahead2", " (collect ahead, learn_threads=2)")):
                     if v in rate:
                         rows.append({"case": f"{method}, {case}{label}", "round": r,
                                      "baseline_eph": round(rate["baseline"]), "new_eph": round(rate[v]),
                                      "speedup": round(rate[v] / rate["baseline"], 3)})
-            print(f"{method} round {r}: " + ", ".join(f"{x['case']}: {x['speedup']:.2f}x" for x in rows[-5:]),
+            print(f"{method} round {r}: " + ", ".join(f"{x['case']}: {x['speedup']:.2f}x" for x in rows if x["round"] == r),
                   flush=True)
         _signal(pause, signal.SIGCONT)
         base = episodes_seen["baseline"]

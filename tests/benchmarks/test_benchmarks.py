@@ -53,9 +53,10 @@ def test_train_throughput_workers_run_both_code_trees(tmp_path):
                "--results", str(tmp_path))
     assert "episodes identical to the baseline's (closest_distance per episode): {'new': True, 'new2': True}" in out.stdout
     df = pd.read_csv(tmp_path / "train_throughput.csv")
-    assert list(df.columns) == ["case", "round", "baseline_eph", "new_eph", "speedup"] and len(df) == 5
+    assert list(df.columns) == ["case", "round", "baseline_eph", "new_eph", "speedup"] and len(df) == 6
     assert df["case"].str.endswith("(collect ahead)").sum() == 2  # one run and two runs
-    assert _rows(tmp_path / "train_throughput_profile.csv") == 4  # baseline, new, new2, ahead
+    assert df["case"].str.endswith("(collect ahead, learn_threads=2)").sum() == 1  # one run only
+    assert _rows(tmp_path / "train_throughput_profile.csv") == 5  # baseline, new, new2, ahead, ahead2
 
 
 def test_sync_wait_share_is_the_idle_share_of_worker_time():
