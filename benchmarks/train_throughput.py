@@ -17,9 +17,10 @@ Per method (3-level HAC, 4-level HACx), rounds alternate the versions' order; in
 ``(learn_threads=2)`` rows repeat the one-run case with the new code's levels' updates in
 two threads; ``(collect ahead)`` rows run the new code with ``--collect ahead`` (the next
 episode collected in a second process while this one's updates run: a one-episode policy
-lag, so its episodes differ from the others'); ``(collect ahead, learn_threads=2)`` both (one run
-only: the collector process and the two learn threads share the machine's two cores). Each ``run N`` is one ``Trainer.train`` call,
-whose first episode cannot overlap with anything: ahead's rate is measured with that cost.
+lag, so its episodes differ from the others'); ``(collect ahead, learn_threads=2)`` rows both
+(one run only: the collector process and the two learn threads share the machine's two
+cores). Each ``run N`` is one ``Trainer.train`` call, whose first episode cannot overlap with
+anything: ahead's rate is measured with that cost.
 The other workers of the same seed train identically (the new update path gives the old
 one's parameters), so they do the same work; the script checks it by comparing the
 episodes' logged ``closest_distance``.
