@@ -9,6 +9,8 @@ from tensordict import TensorDictBase
 from torch import nn
 from torchrl.modules import MLP
 
+from hacx_torchrl.flat_adam import FlatAdam
+
 __all__ = ["ForwardModel", "CuriosityReward"]
 
 
@@ -65,7 +67,7 @@ class CuriosityReward(nn.Module):
         if err_list_size < 1:
             raise ValueError(f"CuriosityReward: err_list_size must be >= 1, got {err_list_size}")
         self.model = ForwardModel(obs_dim, action_dim, hidden)
-        self.optimizer = torch.optim.Adam(self.model.parameters(), lr=lr)
+        self.optimizer = FlatAdam(self.model.parameters(), lr=lr)
         self.eta, self.err_list_size = float(eta), int(err_list_size)
         self.register_buffer("err_min", torch.tensor(float("inf")))
         self.register_buffer("err_max", torch.tensor(-float("inf")))

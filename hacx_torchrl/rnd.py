@@ -19,6 +19,7 @@ from torchrl.envs.transforms import Transform
 from torchrl.modules import MLP
 
 from hacx_torchrl import defaults as D
+from hacx_torchrl.flat_adam import FlatAdam
 
 __all__ = ["RNDCurriculum"]
 
@@ -252,7 +253,7 @@ class RNDCurriculum(Transform):
             }
             self.target = _FourierMLP(**net_kwargs).requires_grad_(False)
             self.predictor = _FourierMLP(**net_kwargs)
-        self.optimizer = torch.optim.Adam(self.predictor.parameters(), lr=lr)
+        self.optimizer = FlatAdam(self.predictor.parameters(), lr=lr)
 
         with torch.no_grad():
             u = torch.rand(_CALIBRATION_SAMPLES, self.input_dim, generator=self._generator)

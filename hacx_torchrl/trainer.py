@@ -23,6 +23,7 @@ from hacx_torchrl.collector import HierarchicalCollector, level_key, split_batch
 from hacx_torchrl.collector_process import CollectorProcess
 from hacx_torchrl.csv_logger import CSVLogger
 from hacx_torchrl.curiosity import CuriosityReward
+from hacx_torchrl.flat_adam import FlatAdam
 from hacx_torchrl.goal_env import GoalEnv
 from hacx_torchrl.hierarchy import Hierarchy, _is_int, _is_real
 from hacx_torchrl.loss import HACLoss
@@ -216,8 +217,8 @@ class _Learner:
                             action_l2=action_l2, action_bounds=action_bounds, preact_l2=preact_l2,
                             target_margin=target_margin, actor_search=actor_search, policy_search=policy_search,
                             imitation=imitation)
-        self.actor_opt = torch.optim.Adam(actor.parameters(), lr=lr)
-        self.critic_opt = torch.optim.Adam(critic.parameters(), lr=lr)
+        self.actor_opt = FlatAdam(actor.parameters(), lr=lr)
+        self.critic_opt = FlatAdam(critic.parameters(), lr=lr)
         self._actor, self._critic = actor.module, critic.module
         self._actor_params, self._critic_params = list(actor.parameters()), list(critic.parameters())
         self.actor_keys, self.critic_keys = list(actor.in_keys), list(critic.in_keys)  # critic: [..., "action"]
