@@ -78,3 +78,11 @@ def test_sync_wait_bad_episodes_exit_2_with_one_line():
     out = subprocess.run([sys.executable, os.path.join(ROOT, "benchmarks", "sync_wait.py"), "--episodes", "1"],
                          capture_output=True, text=True, timeout=300, env=env, cwd=ROOT)
     assert out.returncode == 2 and len(out.stderr.strip().splitlines()) == 1 and "--episodes" in out.stderr, out.stderr
+
+
+@pytest.mark.learning  # 4-level HACx networks, 5 heads x 2 optimizers: ~20-40 s
+def test_flat_adam(tmp_path):
+    # fails on its own if FlatAdam's parameters leave torch.optim.Adam's after the same steps
+    _run("flat_adam.py", "--smoke", "--results", str(tmp_path))
+    df = pd.read_csv(tmp_path / "flat_adam.csv")
+    assert len(df) == 5 and {"step_ratio_median", "update_ratio_median"} <= set(df.columns)  # 4 levels + pi_e
