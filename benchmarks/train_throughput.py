@@ -19,7 +19,8 @@ two threads; ``(collect ahead)`` rows run the new code with ``--collect ahead`` 
 episode collected in a second process while this one's updates run: a one-episode policy
 lag, so its episodes differ from the others'); ``(collect ahead, learn_threads=2)`` rows both
 (one run only: the collector process and the two learn threads share the machine's two
-cores). Each ``run N`` is one ``Trainer.train`` call, whose first episode cannot overlap with
+cores). ``(learn_processes=2)`` rows give the levels' updates a second process
+(``--learn-processes 2``), alone and with ``--collect ahead``. Each ``run N`` is one ``Trainer.train`` call, whose first episode cannot overlap with
 anything: ahead's rate is measured with that cost.
 The other workers of the same seed train identically (the new update path gives the old
 one's parameters), so they do the same work; the script checks it by comparing the
@@ -57,6 +58,16 @@ METHODS = {"hac3": ["--method", "hac", "--levels", "3"], "hacx4": ["--method", "
 COMMON = ["--noise", "0.1", "--random-action-prob", "0.2", "--pretrain", "0", "--eval-every", "1000000",
           "--checkpoint-every", "0", "--no-progress"]
 BATCH = 1024
+# version: (the new code's recipe options, the label of its rows); "baseline" runs 40fdd22 without options
+VERSIONS = {
+    "baseline": ([], ""),
+    "new": ([], " (learn_threads=1)"),
+    "new2": (["--learn-threads", "2"], " (learn_threads=2)"),
+    "ahead": (["--collect", "ahead"], " (collect ahead)"),
+    "ahead2": (["--collect", "ahead", "--learn-threads", "2"], " (collect ahead, learn_threads=2)"),
+    "proc": (["--learn-processes", "2"], " (learn_processes=2)"),
+    "ahead_proc": (["--collect", "ahead", "--learn-processes", "2"], " (collect ahead, learn_processes=2)"),
+}
 
 
 # ----- worker (runs inside one code tree) -----
@@ -76,7 +87,7 @@ def fill_buffers(trainer, rows: int) -> list:
     return buffers
 
 
-def worker(method: str, seed: int, learn_threads: int | None, collect: str | None) -> None:
+def worker(method: str, seed: int, flags: list[str]) -> None:
     out = os.fdopen(os.dup(1), "w", buffering=1)  # protocol lines only; everything else to stderr
     os.dup2(2, 1)
     import logging
@@ -89,10 +100,7 @@ def worker(method: str, seed: int, learn_threads: int | None, collect: str | Non
 
     run_dir = tempfile.mkdtemp(prefix="train_tp_")
     argv = [*METHODS[method], *COMMON, "--seed", str(seed), "--out", run_dir]
-    if learn_threads is not None:
-        argv += ["--learn-threads", str(learn_threads)]
-    if collect is not None:
-        argv += ["--collect", collect]
+    argv += flags  # the new code's options (the baseline runs with none)
     parser = experiment.build_parser("four_rooms")
     args = parser.parse_args(argv)
     if hasattr(experiment, "configs_from_args"):  # this code: a resolved RunConfig per seed
@@ -100,7 +108,7 @@ def worker(method: str, seed: int, learn_threads: int | None, collect: str | Non
         # HAC's update, as 40fdd22 runs it (its parser has no flags for the ant's saturation options)
         config = dataclasses.replace(config, preact_l2=0.0, target_margin=0.0)
         trainer = experiment.build_run(config, os.path.join(run_dir, "run"), progress=False,
-                                       learn_threads=args.learn_threads)
+                                       learn_threads=args.learn_threads, learn_processes=args.learn_processes)
     else:  # 40fdd22: the namespace itself
         experiment._check(parser, args, "four_rooms")
         trainer = experiment.build_run("four_rooms", args, seed, os.path.join(run_dir, "run"))
@@ -132,15 +140,10 @@ def worker(method: str, seed: int, learn_threads: int | None, collect: str | Non
 
 # ----- driver -----
 class Worker:
-    def __init__(self, code: str, method: str, seed: int, learn_threads: int | None = None,
-                 collect: str | None = None) -> None:
+    def __init__(self, code: str, method: str, seed: int, flags: tuple[str, ...] = ()) -> None:
         env = {**os.environ, "PYTHONPATH": code, "OMP_NUM_THREADS": "1", "MKL_NUM_THREADS": "1",
                "MUJOCO_GL": os.environ.get("MUJOCO_GL", "egl")}
-        cmd = [sys.executable, str(HERE), "--worker", method, "--seed", str(seed)]
-        if learn_threads is not None:
-            cmd += ["--learn-threads", str(learn_threads)]
-        if collect is not None:
-            cmd += ["--collect", collect]
+        cmd = [sys.executable, str(HERE), "--worker", method, "--seed", str(seed), *(["--"] + list(flags) if flags else [])]
         self.log = tempfile.NamedTemporaryFile("w", prefix=f"train_tp_{method}_{seed}_", suffix=".log", delete=False)
         self.proc = subprocess.Popen(cmd, cwd=code, env=env, stdin=subprocess.PIPE, stdout=subprocess.PIPE,
                                      stderr=self.log, text=True, bufsize=1)
@@ -176,10 +179,9 @@ def run_together(workers: list[Worker], n: int) -> list[dict]:
 
 
 def bench_method(method: str, baseline: str, rounds: int, episodes: int, pause: list[int]) -> tuple[list, dict]:
-    versions = {"baseline": (baseline, None, None), "new": (str(ROOT), 1, None), "new2": (str(ROOT), 2, None),
-                "ahead": (str(ROOT), 1, "ahead"), "ahead2": (str(ROOT), 2, "ahead")}
-    one_only = ("new2", "ahead2")  # one-run case only: there the second core is free for the levels' threads
-    workers = {(v, s): Worker(code, method, s, lt, c) for v, (code, lt, c) in versions.items() for s in (0, 1)
+    versions = {v: (baseline if v == "baseline" else str(ROOT), flags) for v, (flags, _) in VERSIONS.items()}
+    one_only = ("new2", "ahead2", "ahead_proc")  # one-run case only: the second core is free for their extra work
+    workers = {(v, s): Worker(code, method, s, flags) for v, (code, flags) in versions.items() for s in (0, 1)
                if s == 0 or v not in one_only}
     try:
         for w in workers.values():
@@ -201,9 +203,8 @@ def bench_method(method: str, baseline: str, rounds: int, episodes: int, pause: 
             eph = {v: 3600 * episodes / one[v]["seconds"] for v in versions}
             eph2 = {v: statistics.mean(3600 * episodes / x["seconds"] for x in two[v]) for v in two}
             for case, rate in (("one run", eph), ("two runs, per run", eph2)):
-                for v, label in (("new", " (learn_threads=1)"), ("new2", " (learn_threads=2)"),
-                                 ("ahead", " (collect ahead)"), ("ahead2", " (collect ahead, learn_threads=2)")):
-                    if v in rate:
+                for v, (_, label) in VERSIONS.items():
+                    if v in rate and v != "baseline":
                         rows.append({"case": f"{method}, {case}{label}", "round": r,
                                      "baseline_eph": round(rate["baseline"]), "new_eph": round(rate[v]),
                                      "speedup": round(rate[v] / rate["baseline"], 3)})
@@ -211,8 +212,11 @@ def bench_method(method: str, baseline: str, rounds: int, episodes: int, pause: 
                   flush=True)
         _signal(pause, signal.SIGCONT)
         base = episodes_seen["baseline"]
-        same = {v: episodes_seen[v] == base[: len(episodes_seen[v])] for v in ("new", "new2")}
-        print(f"{method}: episodes identical to the baseline's (closest_distance per episode): {same}")
+        same = {v: episodes_seen[v] == base[: len(episodes_seen[v])] for v in ("new", "new2", "proc")}
+        # the lagged runs: collecting ahead with a second learner process learns like collecting ahead alone
+        same["ahead_proc"] = episodes_seen["ahead_proc"] == episodes_seen["ahead"][: len(episodes_seen["ahead_proc"])]
+        print(f"{method}: episodes identical to the baseline's (closest_distance per episode; ahead_proc: to "
+              f"ahead's): {same}")
         summary = {}
         for v, p in profile.items():
             summary[v] = {"collect_s": statistics.median(p["collect"]), "learn_s": statistics.median(p["learn"]),
@@ -238,11 +242,10 @@ def main() -> None:
     p.add_argument("--results", default=str(RESULTS), help=f"folder for the CSVs (default: {RESULTS})")
     p.add_argument("--worker", choices=list(METHODS), help=argparse.SUPPRESS)
     p.add_argument("--seed", type=int, default=0, help=argparse.SUPPRESS)
-    p.add_argument("--learn-threads", type=int, default=None, help=argparse.SUPPRESS)
-    p.add_argument("--collect", default=None, help=argparse.SUPPRESS)
+    p.add_argument("flags", nargs="*", help=argparse.SUPPRESS)  # a worker's options for the recipe (after --)
     args = p.parse_args()
     if args.worker:
-        worker(args.worker, args.seed, args.learn_threads, args.collect)
+        worker(args.worker, args.seed, args.flags)
         return
     from update_throughput import write_csv  # this folder's CSV writer (the driver only)
 

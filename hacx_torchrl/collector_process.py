@@ -80,17 +80,7 @@ class CollectorProcess:
     def close(self) -> None:
         """Stop the process (an episode still running is discarded)."""
         if self._proc.is_alive():
-            if self._pending:
-                self._proc.terminate()
-            else:
-                try:
-                    self._conn.send_bytes(b"")
-                except OSError:
-                    self._proc.terminate()
-            self._proc.join(timeout=10)
-            if self._proc.is_alive():
-                self._proc.kill()
-                self._proc.join()
+            stop_process(self._proc, self._proc.terminate if self._pending else lambda: self._conn.send_bytes(b""))
         self._conn.close()
         self._pending = False
 
@@ -99,6 +89,18 @@ class CollectorProcess:
 
     def __exit__(self, *exc) -> None:
         self.close()
+
+
+def stop_process(proc, ask) -> None:
+    """Stop a helper process: ``ask()`` it to (it terminates it where the pipe is gone), kill it after 10 s."""
+    try:
+        ask()
+    except OSError:
+        proc.terminate()
+    proc.join(timeout=10)
+    if proc.is_alive():
+        proc.kill()
+        proc.join()
 
 
 def _serve(collector: HierarchicalCollector, conn, learner_end) -> None:

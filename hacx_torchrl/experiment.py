@@ -68,6 +68,9 @@ def build_parser(task: str) -> argparse.ArgumentParser:
                    help="device of the learning step: networks, optimizers, replay sampling (default: cpu)")
     p.add_argument("--learn-threads", type=int, default=TrainerConfig.learn_threads,
                    help=f"threads for the levels' updates (default: {TrainerConfig.learn_threads})")
+    p.add_argument("--learn-processes", type=int, default=TrainerConfig.learn_processes,
+                   help="1 or 2: a second process for the levels' updates, the same updates without the GIL "
+                        f"(CPU only; default: {TrainerConfig.learn_processes})")
     return p
 
 
@@ -117,12 +120,16 @@ def configs_from_args(parser: argparse.ArgumentParser, args: argparse.Namespace,
             parser.error(f"--layout {args.layout}: {e}")
     if args.learn_threads < 1:
         parser.error(f"--learn-threads must be >= 1, got {args.learn_threads}")
+    if args.learn_processes not in (1, 2) or (args.learn_processes == 2 and args.learn_threads > 1):
+        parser.error(f"--learn-processes must be 1 or 2 (2 only with --learn-threads 1), got {args.learn_processes}")
     try:
         device = torch.device(args.device)
     except (RuntimeError, TypeError):
         parser.error(f"--device must be a torch device such as cpu, cuda or cuda:0, got {args.device!r}")
     if device.type == "cuda" and not torch.cuda.is_available():
         parser.error(f"--device {args.device}: no CUDA device is available here; use --device cpu")
+    if args.learn_processes == 2 and device.type != "cpu":
+        parser.error(f"--learn-processes 2 needs --device cpu (shared memory is CPU memory), got {args.device!r}")
     return configs
 
 
@@ -146,7 +153,8 @@ def make_env(config: RunConfig):
 
 
 def build_run(config: RunConfig, run_dir: str, *, progress: bool = True, device: str = "cpu",
-              learn_threads: int = TrainerConfig.learn_threads) -> Trainer:
+              learn_threads: int = TrainerConfig.learn_threads,
+              learn_processes: int = TrainerConfig.learn_processes) -> Trainer:
     """Compose the components of one run (one seed) from its resolved config; writes nothing."""
     env = GoalEnv(make_env(config))
     torch.manual_seed(config.seed)
@@ -178,7 +186,7 @@ def build_run(config: RunConfig, run_dir: str, *, progress: bool = True, device:
         episodes=config.episodes, max_steps=config.steps, pretrain_episodes=config.pretrain, updates=config.updates,
         batch_size=config.batch_size, eval_every=config.eval_every, test_episodes=config.test_episodes,
         checkpoint_every=config.checkpoint_every, seed=config.seed, progress=progress,
-        device=device, learn_threads=learn_threads, explore_reward=config.explore_reward, collect=config.collect,
+        device=device, learn_threads=learn_threads, learn_processes=learn_processes, explore_reward=config.explore_reward, collect=config.collect,
         explore_new_share=config.explore_new_share,
         action_l2=ACTION_L2 if config.action_l2 is None else config.action_l2,
         preact_l2=PREACT_L2 if config.preact_l2 is None else config.preact_l2,
@@ -295,7 +303,7 @@ def main(task: str, argv: Sequence[str] | None = None) -> list[str]:
         _claim(parser, run_dir, config, args.resume)
     for config, run_dir in zip(configs, dirs):
         trainer = build_run(config, run_dir, progress=not args.no_progress, device=args.device,
-                            learn_threads=args.learn_threads)
+                            learn_threads=args.learn_threads, learn_processes=args.learn_processes)
         if args.resume:
             try:
                 resumed = trainer.load_checkpoint()

@@ -72,6 +72,20 @@ class FlatAdam(torch.optim.Adam):
         self._flat = (param, *flats, steps, views)
         return True
 
+    def share_memory_(self) -> tuple:
+        """Move the state (flattened now if it is not yet) into shared memory, in place.
+
+        For :class:`~hacx_torchrl.learner_process.LearnerProcess`: a forked process stepping
+        this optimizer then steps the same moments and counts. Returns the flat buffers,
+        which stay this optimizer's until a :meth:`load_state_dict` or a step of Adam's own.
+        """
+        if not self._flat_ok or (self._flat is None and not self._flatten()):
+            raise ValueError("FlatAdam.share_memory_: needs the flat path (one group, plain Adam options, "
+                             "one step count)")
+        for t in self._flat[1:4]:  # the moments and the step counts (the state's views follow)
+            t.share_memory_()
+        return self._flat
+
     @torch.no_grad()
     def step(self, closure=None):
         ps = self._params

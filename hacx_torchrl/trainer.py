@@ -26,6 +26,7 @@ from hacx_torchrl.curiosity import CuriosityReward
 from hacx_torchrl.flat_adam import FlatAdam
 from hacx_torchrl.goal_env import GoalEnv
 from hacx_torchrl.hierarchy import Hierarchy, _is_int, _is_real
+from hacx_torchrl.learner_process import LearnerProcess
 from hacx_torchrl.loss import HACLoss
 from hacx_torchrl.policy_search import search_action
 from hacx_torchrl.replay import make_replay_buffer, make_replay_buffers
@@ -78,6 +79,12 @@ class TrainerConfig:
             the RND curriculum stays on the CPU.
         learn_threads: threads for the learning step's independent parts (each level's updates;
             the RND update then pi_e's); the result does not depend on it (1: all in order).
+        learn_processes: processes for the levels' updates (CPU only; 1: this one). With 2, a
+            :class:`~hacx_torchrl.learner_process.LearnerProcess` takes levels' updates from the
+            top down while this process runs the RND and pi_e's then the levels from the bottom
+            up, on networks and optimizer state in shared memory: the same updates on the same
+            batches, without threads' GIL. Levels whose update draws random numbers (CHAC's
+            curiosity, ``actor_search``, ``policy_search``) stay here. Not with ``learn_threads > 1``.
         explore_reward: when pi_e's RND reward is judged (``D.EXPLORE_REWARDS``): ``"current"``
             recomputes it at every sample with the current predictor; ``"stored"`` judges each
             row once when it is stored, with its phase's predictor, and keeps it (HAC's code
@@ -122,6 +129,7 @@ class TrainerConfig:
     seed: int = 0
     device: str = "cpu"
     learn_threads: int = 1  # 2 threads measured slower on 2 quiet cores (docs/benchmarks.md)
+    learn_processes: int = 1  # off by default: a second process pays only on a free core (docs/benchmarks.md)
     explore_reward: str = D.EXPLORE_REWARD
     explore_new_share: float = D.EXPLORE_NEW_SHARE
     collect: str = D.COLLECT
@@ -139,7 +147,8 @@ class TrainerConfig:
         for name in ("episodes", "pretrain_episodes", "updates", "min_buffer", "checkpoint_every", "seed", "actor_search"):
             if not _is_int(getattr(self, name)) or getattr(self, name) < 0:
                 bad(name, "an int >= 0")
-        for name in ("batch_size", "eval_every", "test_episodes", "episodes_to_store", "max_buffer_size", "learn_threads"):
+        for name in ("batch_size", "eval_every", "test_episodes", "episodes_to_store", "max_buffer_size", "learn_threads",
+                     "learn_processes"):
             if not _is_int(getattr(self, name)) or getattr(self, name) < 1:
                 bad(name, "an int >= 1")
         if self.max_steps is not None and (not _is_int(self.max_steps) or self.max_steps < 0):
@@ -163,9 +172,14 @@ class TrainerConfig:
         if self.route_rows not in D.ROUTE_ROWS_CHOICES or (self.route_rows != D.ROUTE_ROWS and not self.route_imitation):
             bad("route_rows", " or ".join(map(repr, D.ROUTE_ROWS_CHOICES)) + f" ({D.ROUTE_ROWS!r} without route_imitation)")
         try:
-            torch.device(self.device)
+            device = torch.device(self.device)
         except (RuntimeError, TypeError):
             bad("device", "a torch device such as 'cpu' or 'cuda'")
+        if self.learn_processes > 2:
+            bad("learn_processes", "1 or 2")
+        if self.learn_processes > 1 and (device.type != "cpu" or self.learn_threads > 1):
+            bad("learn_processes", "1 unless device is 'cpu' and learn_threads is 1 (shared memory is CPU memory; "
+                                   "threads or a process, not both)")
         return self
 
 
@@ -404,6 +418,8 @@ class Trainer:
         self._new: tuple[int, torch.Tensor] | None = None  # (RND phase, which of pi_e's slots reach "new" then)
         self._unjudged: list[torch.Tensor] = []  # pi_e's slots written since they were last judged
         self._pool: ThreadPoolExecutor | None = None  # learn()'s threads, made at first use
+        self._proc: LearnerProcess | None = None  # learn()'s second process (learn_processes=2), made at first use
+        self._movable: dict[str, _Learner] = {}  # the levels it may take
         self.episode = 0  # training episodes done
         self.total_steps = 0
         self.wall_time = 0.0
@@ -430,6 +446,7 @@ class Trainer:
         finally:
             if ahead is not None:
                 ahead.close()
+            self.close()
         bar.close()
         return self.logger.read()
 
@@ -588,7 +605,9 @@ class Trainer:
 
         tasks = [curriculum_then_explorer] if self.rnd is not None else []
         tasks += [lambda job=job: self._run_updates(*job[:3], *(_gather(*draw) for draw in job[3:])) for job in jobs]
-        if cfg.learn_threads > 1 and len(tasks) > 1:
+        if cfg.learn_processes > 1 and jobs:
+            results = self._learn_in_processes(tasks, jobs)
+        elif cfg.learn_threads > 1 and len(tasks) > 1:
             if self._pool is None:
                 self._pool = ThreadPoolExecutor(cfg.learn_threads, thread_name_prefix="learn")
             results = [f.result() for f in [self._pool.submit(t) for t in tasks]]
@@ -597,6 +616,50 @@ class Trainer:
         for r in results:
             metrics.update(r)
         return metrics
+
+    def _learn_in_processes(self, tasks: list, jobs: list) -> list[dict[str, float]]:
+        """``tasks``' results, the levels' ``jobs`` (the last tasks) shared with the :class:`LearnerProcess`."""
+        proc = self._learner_process()
+        first = len(tasks) - len(jobs)
+        moved = {first + j for j, job in enumerate(jobs) if job[0] in self._movable}
+        proc.begin(len(tasks))
+        for t in sorted(moved, reverse=True):  # the process takes them from the top down ...
+            name, learner, _, *draws = jobs[t - first]
+            rows = [_gather(*draw) for draw in draws]  # only the keys the updates read are staged
+            proc.submit(t, name, rows[0].select(*learner.keys),
+                        *(r.select("observation", "goal", "action") for r in rows[1:]))
+        results = {}
+        for t, task in enumerate(tasks):  # ... and this process in order, from the bottom up
+            if t not in moved:
+                results[t] = task()
+            elif proc.claim(t):
+                name, learner, cur, *_ = jobs[t - first]
+                results[t] = self._run_updates(name, learner, cur, *proc.staged(t))
+        results.update(proc.finish())
+        return [results[t] for t in range(len(tasks))]
+
+    def _learner_process(self) -> LearnerProcess:
+        """The :class:`LearnerProcess`, (re)started when its shared state was replaced (a checkpoint's load)."""
+        if self._proc is not None and not self._proc.valid():
+            self.close()
+        if self._proc is None:
+            # levels whose update draws from torch's RNG stay in this process, in order (the same stream)
+            movable = {f"level_{i}": learner for i, (learner, cur) in enumerate(zip(self.learners, self.curiosity))
+                       if cur is None and not learner.loss.actor_search and not learner.loss.policy_search}
+            share = [x for lr in movable.values() for x in (lr._actor, lr._critic, lr.actor_opt, lr.critic_opt)]
+            self._movable = movable
+            self._proc = LearnerProcess(lambda name, rows, imitate: self._run_updates(
+                name, movable[name], None, rows, imitate), share=share)
+        return self._proc
+
+    def close(self) -> None:
+        """Stop the learning step's helpers (threads, the learner process); the next :meth:`learn` restarts them."""
+        if self._proc is not None:
+            self._proc.close()
+            self._proc = None
+        if self._pool is not None:
+            self._pool.shutdown()
+            self._pool = None
 
     def _draw(self, rb) -> tuple:
         """``(buffer, indices [updates, batch])``: what ``updates`` calls of ``rb.sample`` would draw."""

@@ -46,17 +46,18 @@ def test_collector_throughput(tmp_path):
     assert _rows(tmp_path / "collector_throughput_profile.csv") == 2  # d1 and e-own profiled
 
 
-@pytest.mark.learning  # seven worker processes, each an ant four-rooms run filled past the batch size: ~1-2 min
+@pytest.mark.learning  # ten worker processes, each an ant four-rooms run filled past the batch size: ~2-3 min
 def test_train_throughput_workers_run_both_code_trees(tmp_path):
     # this checkout as its own "baseline": the workers' protocol and the CSVs, not a speed
     out = _run("train_throughput.py", "--baseline", ROOT, "--methods", "hac3", "--rounds", "1", "--episodes", "1",
                "--results", str(tmp_path))
-    assert "episodes identical to the baseline's (closest_distance per episode): {'new': True, 'new2': True}" in out.stdout
+    assert ("{'new': True, 'new2': True, 'proc': True, 'ahead_proc': True}" in out.stdout)  # the same training
     df = pd.read_csv(tmp_path / "train_throughput.csv")
-    assert list(df.columns) == ["case", "round", "baseline_eph", "new_eph", "speedup"] and len(df) == 6
-    assert df["case"].str.endswith("(collect ahead)").sum() == 2  # one run and two runs
-    assert df["case"].str.endswith("(collect ahead, learn_threads=2)").sum() == 1  # one run only
-    assert _rows(tmp_path / "train_throughput_profile.csv") == 5  # baseline, new, new2, ahead, ahead2
+    assert list(df.columns) == ["case", "round", "baseline_eph", "new_eph", "speedup"] and len(df) == 9
+    for label, n in (("(collect ahead)", 2), ("(learn_processes=2)", 2),  # one run and two runs
+                     ("(collect ahead, learn_threads=2)", 1), ("(collect ahead, learn_processes=2)", 1)):  # one run
+        assert df["case"].str.endswith(label).sum() == n, label
+    assert _rows(tmp_path / "train_throughput_profile.csv") == 7  # baseline and six new versions
 
 
 def test_sync_wait_share_is_the_idle_share_of_worker_time():

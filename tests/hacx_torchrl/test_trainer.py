@@ -56,6 +56,36 @@ def test_resume_continues_exactly(tmp_path, method, kw):
     assert os.path.exists(tmp_path / "b" / "checkpoint" / "state.pt")
 
 
+@pytest.mark.parametrize("method", ["hacx", "chac"])
+def test_learn_processes_train_and_resume_like_one_process(tmp_path, method, monkeypatch):
+    # The levels' updates shared with a second process: the same run, bit for bit (CSV rows,
+    # parameters, optimizer state), also across a checkpoint's resume, which replaces the
+    # shared optimizer state (the process is restarted). CHAC's curious levels stay here.
+    from hacx_torchrl.learner_process import LearnerProcess
+
+    ran_there = []
+    finish = LearnerProcess.finish
+    monkeypatch.setattr(LearnerProcess, "finish", lambda self: ran_there.append(len(r := finish(self))) or r)
+    straight = make_trainer(tmp_path / "a", method)
+    log_a = straight.train()
+    t = make_trainer(tmp_path / "b", method, episodes=3)
+    t.config.learn_processes = 2
+    t.train()
+    resumed = make_trainer(tmp_path / "b", method)
+    resumed.config.learn_processes = 2
+    assert resumed.load_checkpoint()
+    log_b = resumed.train()
+    pd.testing.assert_frame_equal(_comparable(log_b), _comparable(log_a), check_dtype=False)
+    for (name, p), q in zip(resumed.agent.named_parameters(), straight.agent.parameters()):
+        assert torch.equal(p, q), name
+    for la, lb in zip(straight.learners, resumed.learners):
+        for opt in ("actor_opt", "critic_opt"):
+            sa, sb = la.state_dict()[opt]["state"], lb.state_dict()[opt]["state"]
+            assert sa.keys() == sb.keys() and all(torch.equal(sa[i][k], sb[i][k]) for i in sa for k in sa[i])
+    assert resumed._proc is None  # train() closed it
+    assert sum(ran_there) > 0 if method == "hacx" else sum(ran_there) == 0  # CHAC: every level is curious
+
+
 def test_explore_return_rows_say_where_each_return_went(tmp_path):
     t = make_trainer(tmp_path, "hacx", episodes=4, explore_return=2.0, tau=1.0)
     train = t.train().query("kind == 'train'")
@@ -158,6 +188,11 @@ def test_bad_config():
                         ("actor_search", -1), ("actor_search", 1.5)):
         with pytest.raises(ValueError, match=name):
             TrainerConfig(**{name: value})
+    with pytest.raises(ValueError, match="learn_processes must be 1 or 2"):
+        TrainerConfig(learn_processes=3)
+    for kw in ({"learn_threads": 2}, {"device": "cuda"}):
+        with pytest.raises(ValueError, match="learn_processes must be 1 unless device is 'cpu' and learn_threads is 1"):
+            TrainerConfig(learn_processes=2, **kw)
 
 
 def test_actor_search_reaches_the_top_levels_pi_g_only(tmp_path):

@@ -122,6 +122,8 @@ def test_diagnose_explore_reads_pi_e_along_the_spiral(tmp_path):
         (["--pretrain", "-1"], "--pretrain must be >= 0"),
         (["--device", "bogus"], "--device must be a torch device"),
         (["--learn-threads", "0"], "--learn-threads must be >= 1"),
+        (["--learn-processes", "3"], "--learn-processes must be 1 or 2"),
+        (["--learn-processes", "2", "--learn-threads", "2"], "--learn-processes must be 1 or 2 (2 only with"),
     ],
 )
 def test_bad_input_exit_code_2_and_nothing_written(tmp_path, args, message):
