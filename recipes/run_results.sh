@@ -53,6 +53,7 @@
 #   bash recipes/run_results.sh slow-open-range-top40  # slow-open-range with the top level's box at 40 m
 #   SEEDS="0 1" bash recipes/run_results.sh ant3-hac  # 3 levels (HAC's published ant configuration)
 #   bash recipes/run_results.sh ant3-hacx
+#   bash recipes/run_results.sh ant-spiral  # ant spiral maze, HAC and HACx, 4 levels, 1,000 episodes, the defaults
 #   bash recipes/run_results.sh ant2-hac  # 2 levels, H = 27 (HAC's official four-rooms configuration)
 #   bash recipes/run_results.sh ant3-2019-hac   # 3 levels, HAC's 2019 exploration settings (noise 0.1,
 #   bash recipes/run_results.sh ant3-2019-hacx  #   random 0.2, no pre-training): the ones that learn
@@ -123,12 +124,13 @@ case "$case_" in
   slow-spiral|slow-open) args=(--grids "slow_point_$([ "$case_" = slow-spiral ] && echo spiral_maze || echo open_field)") ;;
   ant3-hac|ant3-hacx) args=(--grids ant_four_rooms_3_levels --methods "${case_#ant3-}") ;;  # HAC's published 3 levels
   ant3-sat-hac|ant3-sat-hacx) args=(--grids ant_four_rooms_preact_margin --methods "${case_#ant3-sat-}") ;;  # + saturation penalties
+  ant-spiral) args=(--grids ant_spiral_maze) ;;
   ant2-hac|ant2-hacx) args=(--grids ant_four_rooms_2_levels --methods "${case_#ant2-}") ;;  # HAC's official 2 levels
   ant3-2019-hac|ant3-2019-hacx) args=(--grids ant_four_rooms_3_levels_hac2019 --methods "${case_#ant3-2019-}") ;;
   reacher3-2019-hac|reacher3-2019-hacx) args=(--grids ant_reacher_3_levels_hac2019 --methods "${case_#reacher3-2019-}") ;;
   reacher3-2019-ahead-hac) args=(--grids ant_reacher_3_levels_hac2019_collect_ahead) ;;  # + --collect ahead (issue 12)
   random3-hac|random3-hacx) args=(--grids ant_four_rooms_random_3_levels --methods "${case_#random3-}") ;;  # HAC's random rooms
-  *) echo "usage: $0 {all|point|ant-hac|ant-hacx|ant4-hac|ant4-hacx|slow-spiral3|slow-spiral3-u50|slow-spiral4|slow-spiral4-u50|slow-spiral4-upd200|slow-spiral|slow-spiral-linear|slow-spiral-norandom|slow-open|slow-open-bounds|slow-open-relative|slow-open-relative-state|slow-open-relative-upper|slow-open-relative-upper-linear|slow-open-relative-upper-stored|slow-open-stored|slow-open-relative-levels-stored|slow-open-relative-levels-stored-noise|slow-open-range|slow-open-range-chac|slow-open-range-rnd|slow-open-range-top40|slow-open-h40-current|slow-open-route-w100|slow-spiral-range|slow-spiral-range-top20|slow-spiral-range-penalty|slow-spiral-range-penalty-h40|slow-spiral-h40-current|slow-spiral-h40-chac|slow-spiral-h40-rnd|slow-spiral-h40-return|slow-spiral-h40-return10|slow-spiral-h40-goal-return|slow-spiral-h40-route-imitation|slow-spiral-h40-route-reached|slow-spiral-h40-route-w100|slow-spiral-h40-route-ahead5|slow-spiral-h40-return-sight|slow-spiral-h40-route-sight|slow-spiral-h40-route-share|slow-spiral-h40-new-share|slow-spiral-h40-twin|slow-spiral-h40-twin-search|slow-spiral-h40-twin-policy-search|slow-spiral-range-top10-h50|ant2-hac|ant2-hacx|ant3-hac|ant3-hacx|ant3-sat-hac|ant3-sat-hacx|ant3-2019-hac|ant3-2019-hacx|reacher3-2019-hac|reacher3-2019-hacx|reacher3-2019-ahead-hac|random3-hac|random3-hacx} [sweep flags]" >&2
+  *) echo "usage: $0 {all|point|ant-hac|ant-hacx|ant4-hac|ant4-hacx|slow-spiral3|slow-spiral3-u50|slow-spiral4|slow-spiral4-u50|slow-spiral4-upd200|slow-spiral|slow-spiral-linear|slow-spiral-norandom|slow-open|slow-open-bounds|slow-open-relative|slow-open-relative-state|slow-open-relative-upper|slow-open-relative-upper-linear|slow-open-relative-upper-stored|slow-open-stored|slow-open-relative-levels-stored|slow-open-relative-levels-stored-noise|slow-open-range|slow-open-range-chac|slow-open-range-rnd|slow-open-range-top40|slow-open-h40-current|slow-open-route-w100|slow-spiral-range|slow-spiral-range-top20|slow-spiral-range-penalty|slow-spiral-range-penalty-h40|slow-spiral-h40-current|slow-spiral-h40-chac|slow-spiral-h40-rnd|slow-spiral-h40-return|slow-spiral-h40-return10|slow-spiral-h40-goal-return|slow-spiral-h40-route-imitation|slow-spiral-h40-route-reached|slow-spiral-h40-route-w100|slow-spiral-h40-route-ahead5|slow-spiral-h40-return-sight|slow-spiral-h40-route-sight|slow-spiral-h40-route-share|slow-spiral-h40-new-share|slow-spiral-h40-twin|slow-spiral-h40-twin-search|slow-spiral-h40-twin-policy-search|slow-spiral-range-top10-h50|ant-spiral|ant2-hac|ant2-hacx|ant3-hac|ant3-hacx|ant3-sat-hac|ant3-sat-hacx|ant3-2019-hac|ant3-2019-hacx|reacher3-2019-hac|reacher3-2019-hacx|reacher3-2019-ahead-hac|random3-hac|random3-hacx} [sweep flags]" >&2
      exit 2 ;;
 esac
 [ "$case_" != point ] && [ -n "${SEEDS:-}" ] && args+=(--seeds $SEEDS)
