@@ -465,6 +465,19 @@ def test_route_imitation_pulls_pi_gs_top_actor_to_the_goal_returns_subgoals(tmp_
     assert _route_error(again) == pytest.approx(_route_error(t))
 
 
+def test_learn_processes_stage_the_route_imitation_rows(tmp_path):
+    # the top level's route rows travel to the learner process beside its batch: the same run
+    straight = _walled_trainer(tmp_path / "a", route_imitation=1.0)
+    log_a = straight.train()
+    t = _walled_trainer(tmp_path / "b", route_imitation=1.0)
+    t.config.learn_processes = 2
+    log_b = t.train()
+    pd.testing.assert_frame_equal(_comparable(log_b), _comparable(log_a), check_dtype=False)
+    for (name, p), q in zip(t.agent.named_parameters(), straight.agent.parameters()):
+        assert torch.equal(p, q), name
+    assert _route_error(t) == _route_error(straight)
+
+
 def test_route_rows_reached_keeps_only_the_proposals_the_levels_below_reached(tmp_path):
     for rows in ("all", "reached"):
         t = _walled_trainer(tmp_path / rows, route_imitation=1.0, route_rows=rows, horizon=(8, 40))
