@@ -419,7 +419,9 @@ class Trainer:
         self._unjudged: list[torch.Tensor] = []  # pi_e's slots written since they were last judged
         self._pool: ThreadPoolExecutor | None = None  # learn()'s threads, made at first use
         self._proc: LearnerProcess | None = None  # learn()'s second process (learn_processes=2), made at first use
-        self._movable: dict[str, _Learner] = {}  # the levels it may take
+        # the levels it may take: those whose update draws from torch's RNG stay here, in order (the same stream)
+        self._movable = {f"level_{i}": learner for i, (learner, cur) in enumerate(zip(self.learners, self.curiosity))
+                         if cur is None and not learner.loss.actor_search and not learner.loss.policy_search}
         self.episode = 0  # training episodes done
         self.total_steps = 0
         self.wall_time = 0.0
@@ -605,7 +607,7 @@ class Trainer:
 
         tasks = [curriculum_then_explorer] if self.rnd is not None else []
         tasks += [lambda job=job: self._run_updates(*job[:3], *(_gather(*draw) for draw in job[3:])) for job in jobs]
-        if cfg.learn_processes > 1 and jobs:
+        if cfg.learn_processes > 1 and any(job[0] in self._movable for job in jobs):
             results = self._learn_in_processes(tasks, jobs)
         elif cfg.learn_threads > 1 and len(tasks) > 1:
             if self._pool is None:
@@ -643,11 +645,8 @@ class Trainer:
         if self._proc is not None and not self._proc.valid():
             self.close()
         if self._proc is None:
-            # levels whose update draws from torch's RNG stay in this process, in order (the same stream)
-            movable = {f"level_{i}": learner for i, (learner, cur) in enumerate(zip(self.learners, self.curiosity))
-                       if cur is None and not learner.loss.actor_search and not learner.loss.policy_search}
+            movable = self._movable
             share = [x for lr in movable.values() for x in (lr._actor, lr._critic, lr.actor_opt, lr.critic_opt)]
-            self._movable = movable
             self._proc = LearnerProcess(lambda name, rows, imitate: self._run_updates(
                 name, movable[name], None, rows, imitate), share=share)
         return self._proc
