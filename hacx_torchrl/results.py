@@ -259,6 +259,8 @@ class Group:
             "finals": lambda: " / ".join(f"{r['success']:.2f}" for r in self.records),
             "differs": self.differs,
             "nonzero": self.nonzero,
+            "truncated": lambda: ", ".join(f"seed {r['seed']}: {_num(r['rows'], 0)}/{_num(self.budget, 0)}"
+                                           for r in self.records if r["truncated"]) or "none",
         }
         if name not in simple:
             raise KeyError(f"{self.name}: unknown metric {name!r} (known: {', '.join(simple)}, success@E, closest@E)")
