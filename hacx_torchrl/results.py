@@ -307,7 +307,7 @@ class Group:
 TABLE_COLUMNS = (("seeds (n)", "n"), ("episodes", "episodes"), ("final success", "success"),
                  ("final closest (m)", "closest"), ("best success", "best"), ("cells", "cells"),
                  ("seeds >= 50 %", "reach50"))
-STD_NOTE = "mean ± std over seeds, population std (ddof = 0)"
+STD_NOTE = "mean ± std over seeds (population std, ddof = 0)"
 
 
 def render_table(table: dict, groups: dict[str, Group]) -> str:
@@ -337,9 +337,8 @@ def render_table(table: dict, groups: dict[str, Group]) -> str:
     common = ", ".join(f"`{_flag(k, v)}`" for k, v in shared.items()) or "none"
     caption = fill(table.get("caption", "")).strip()
     caption = (caption + " " if caption else "") + (
-        f"Final: the last evaluation of each run ({STD_NOTE}); best: each run's best evaluation; cells: distinct "
-        f"1 m cells visited in training, at the last training row; episodes: the budget, and each run that stopped "
-        f"short of it with its training rows. Settings every row has and the paper does not: {common}.")
+        f"Final: each run's last evaluation; best: its best; cells: distinct 1 m cells visited in training; "
+        f"{STD_NOTE}. Settings every row has and the paper does not: {common}.")
     return caption + "\n\n" + "\n".join(lines)
 
 

@@ -74,7 +74,7 @@ def test_hand_derived_numbers_of_a_tiny_run_folder(tiny):
     # closest 2.0 and 3.0; best 0.6 and 0.2; cells at the last training row 10 and 20.
     assert row == ["| HAC", "2", "4; truncated: seed 1: 3/4 (last evaluation 2)", "0.30 ± 0.10", "2.50 ± 0.50",
                    "0.40 ± 0.20", "15 ± 5", "1 of 2 (seed 0 at 2)", "none |"]
-    assert "population std (ddof = 0)" in tables["main"]
+    assert "population std, ddof = 0" in tables["main"]
     assert "Settings every row has and the paper does not: `--batch-size 256`." in tables["main"]
     assert tables["claim"].splitlines()[-1] == "| it learns | 0.40 at 2, 1 of 2 seeds, seed 0: 0.60 at 2, 0.40 at 4; seed 1: 0.20 at 2 |"
 
