@@ -1,9 +1,14 @@
-"""Results of run folders: one trial's final numbers, and their mean +- std per method.
+"""Results of run folders: one trial's final numbers, their mean +- std per method, and the results tables.
 
 The numbers behind ``recipes/summarize_results.py``'s table and a sweep's ``summary.csv``:
 the last evaluation's success rate and average closest distance (the paper's metric),
 the best evaluation's success rate, the distinct 1 m cells visited in training (the
 exploration measure), steps and wall time.
+
+The results tables of README.md and docs/results.md are generated from the committed run folders
+by a spec file (``docs/results/tables.toml``, see :func:`render_table`)::
+
+    python -m hacx_torchrl.results --tables docs/results/tables.toml --write   # or --check
 """
 
 from __future__ import annotations
