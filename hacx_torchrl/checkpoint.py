@@ -39,7 +39,7 @@ from hacx_torchrl.replay import buffer_state_dict, load_buffer_state_dict
 if TYPE_CHECKING:
     from hacx_torchrl.trainer import Trainer
 
-__all__ = ["CheckpointError", "FORMAT", "latest_checkpoint", "load_checkpoint", "save_checkpoint", "verify"]
+__all__ = ["CheckpointError", "FORMAT", "intact", "latest_checkpoint", "load_checkpoint", "save_checkpoint", "verify"]
 
 FORMAT = 2  # 1: torchrl's dumps (pickled prefetch queue), no manifest
 LATEST, PREVIOUS = "checkpoint", "checkpoint.prev"
@@ -57,8 +57,17 @@ def save_checkpoint(trainer: Trainer) -> str:
     """Write ``<run_dir>/checkpoint`` for ``trainer``; the one it replaces becomes ``checkpoint.prev``."""
     run_dir = trainer.run_dir
     tmp = os.path.join(run_dir, _TMP)
-    shutil.rmtree(tmp, ignore_errors=True)  # left by a run killed while writing
+    _remove(tmp)  # left by a run killed while writing (or a link: removed, never written through)
     os.makedirs(tmp)
+    try:
+        return _write(trainer, tmp)
+    except BaseException:  # a full disk, Ctrl-C: the partial copy goes, the complete checkpoints stay
+        _remove(tmp)
+        raise
+
+
+def _write(trainer: Trainer, tmp: str) -> str:
+    run_dir = trainer.run_dir
     trainer.logger.flush()  # the rows the checkpoint counts are on disk before it exists
     torch.save(_state(trainer), os.path.join(tmp, STATE))
     buffers = {}
@@ -79,14 +88,14 @@ def save_checkpoint(trainer: Trainer) -> str:
     _fsync_dir(tmp)
     # Renames only: at every instant `checkpoint` or `checkpoint.prev` is complete.
     latest, previous, trash = (os.path.join(run_dir, n) for n in (LATEST, PREVIOUS, _TRASH))
-    shutil.rmtree(trash, ignore_errors=True)
-    if os.path.isdir(previous):
+    _remove(trash)
+    if os.path.lexists(previous):
         os.replace(previous, trash)
-    if os.path.isdir(latest):
+    if os.path.lexists(latest):
         os.replace(latest, previous)
     os.replace(tmp, latest)
     _fsync_dir(run_dir)
-    shutil.rmtree(trash, ignore_errors=True)
+    _remove(trash)
     return latest
 
 
@@ -278,7 +287,26 @@ def _set_global_rng_state(rng: dict) -> None:
     random.setstate(rng["python"])
 
 
+def intact(run_dir: str) -> str:
+    """Which checkpoint a resume of ``run_dir`` starts from, in words (for a one-line report of a stopped run)."""
+    try:
+        found = _find(run_dir)
+    except CheckpointError as e:
+        return str(e)
+    if found is None:
+        return "no checkpoint yet: --resume starts it again from the start"
+    return f"{found[0]} (episode {found[1]['episode']}) is intact: --resume continues from it"
+
+
 # ----- files -----
+def _remove(path: str) -> None:
+    """Remove a file, a link (not its target) or a folder; nothing if it is absent."""
+    if os.path.islink(path) or os.path.isfile(path):
+        os.unlink(path)
+    elif os.path.isdir(path):
+        shutil.rmtree(path)
+
+
 def _sha256(path: str) -> str:
     h = hashlib.sha256()
     with open(path, "rb") as f:

@@ -15,9 +15,16 @@ def atomic_write(path: str, write, mode: str = "w") -> None:
     """Write ``path`` through ``write(file)`` into a temporary file, flushed, then renamed over it.
 
     A reader (or a run killed mid-write) sees the old file or the new one, never half of one.
+    The temporary file is made new: a stale one (a killed write's, or a link planted there) is
+    removed first, and the open neither follows a link nor reuses a file that appeared since.
     """
     tmp = f"{path}.tmp"
-    with open(tmp, mode) as f:
+    try:
+        os.unlink(tmp)  # unlink removes a link itself, never its target
+    except FileNotFoundError:
+        pass
+    fd = os.open(tmp, os.O_WRONLY | os.O_CREAT | os.O_EXCL | os.O_NOFOLLOW | os.O_CLOEXEC, 0o644)
+    with open(fd, mode) as f:
         write(f)
         f.flush()
         os.fsync(f.fileno())
@@ -65,11 +72,7 @@ class CSVLogger:
 
     def log(self, row: dict[str, Any]) -> None:
         row = {k: (v.item() if hasattr(v, "item") else v) for k, v in row.items()}
-        os.makedirs(self.run_dir, exist_ok=True)
-        if self._config is not None:
-            atomic_write(os.path.join(self.run_dir, "config.json"),
-                         lambda f: json.dump(self._config, f, indent=2, sort_keys=True, default=str))
-            self._config = None
+        self.write_config()
         new = [k for k in row if k not in self._columns]
         if new:
             self._columns += new
@@ -78,10 +81,21 @@ class CSVLogger:
             self._rewrite(self.read().reindex(columns=self._columns))
         frame = pd.DataFrame([row]).reindex(columns=self._columns)
         write_header = not os.path.exists(self.path)
-        frame.to_csv(self.path, mode="a", header=write_header, index=False)
+        # O_NOFOLLOW: a log.csv that is a link is not written through
+        with open(os.open(self.path, os.O_WRONLY | os.O_APPEND | os.O_CREAT | os.O_NOFOLLOW | os.O_CLOEXEC, 0o644),
+                  "a") as f:
+            frame.to_csv(f, header=write_header, index=False)
         self.rows += 1
         self._file_rows = self.rows
         self._file_columns = list(self._columns)
+
+    def write_config(self) -> None:
+        """Write ``config.json`` now if it is not written yet (a run writes it first: its folder is then recognisable)."""
+        os.makedirs(self.run_dir, exist_ok=True)
+        if self._config is not None:
+            atomic_write(os.path.join(self.run_dir, "config.json"),
+                         lambda f: json.dump(self._config, f, indent=2, sort_keys=True, default=str))
+            self._config = None
 
     def read(self) -> pd.DataFrame:
         if self.rows == 0:
@@ -92,6 +106,10 @@ class CSVLogger:
         try:
             return pd.read_csv(self.path)
         except (FileNotFoundError, pd.errors.EmptyDataError):  # none yet, or killed as it was created
+            return pd.DataFrame()
+        except (pd.errors.ParserError, UnicodeDecodeError):
+            # not a log this logger wrote: no valid rows (a run without a checkpoint replaces it; a resume
+            # from a checkpoint is refused, its log holding fewer rows than the checkpoint counts)
             return pd.DataFrame()
 
     def truncate(self, rows: int) -> None:
