@@ -10,16 +10,20 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
+import errno
+import fcntl
 import json
 import logging
 import os
+import signal
 import sys
+import threading
 from typing import Sequence
 
 import torch
 
 import hacx_envs
-from hacx_torchrl.checkpoint import CheckpointError, latest_checkpoint, verify
+from hacx_torchrl.checkpoint import CheckpointError, intact, latest_checkpoint, verify
 from hacx_torchrl.defaults import ACTION_L2, DOMAIN_DEFAULTS, PREACT_L2, TARGET_MARGIN, WALKER_DEFAULTS
 from hacx_torchrl.goal_env import GoalEnv
 from hacx_torchrl.hierarchy import Hierarchy, preset
@@ -33,7 +37,11 @@ __all__ = ["DOMAIN_DEFAULTS", "WALKER_DEFAULTS", "build_parser", "build_run", "c
 _EXPLORATION_FIELDS = ("noise", "random_action_prob", "pretrain", "action_l2", "preact_l2", "target_margin")
 # may change when a run is resumed (a longer budget, other evaluations); every other field may not
 _RESUMABLE_FIELDS = ("episodes", "steps", "eval_every", "test_episodes", "checkpoint_every", "layout")  # layout: a path
-_OWN_FILES = ("config.json.tmp",)  # what a run killed before its first row leaves
+_LOCK = "run.lock"  # flock'ed by the run writing the folder, for its whole life (released when it dies)
+_OWN_FILES = ("config.json.tmp", _LOCK)  # what a run killed before its config.json leaves
+# the folders of a run (checked for links, as the run folder's own entries are)
+_OWN_DIRS = ("checkpoint", "checkpoint.prev", "checkpoint.tmp", "checkpoint.trash", "checkpoint.old", "maps")
+_held: list[int] = []  # this process's run-folder locks
 
 
 def build_parser(task: str) -> argparse.ArgumentParser:
@@ -230,8 +238,12 @@ def check_output_file(parser: argparse.ArgumentParser, path: str, flag: str = "-
         parser.error(f"{flag}: the folder of {path} does not exist or is not writable")
 
 
-def _claim(parser: argparse.ArgumentParser, run_dir: str, config: RunConfig, resume: bool) -> None:
-    """Refuse a folder that holds another run, or a bad ``--out``; nothing is written before this check."""
+def _claim(parser: argparse.ArgumentParser, run_dir: str, config: RunConfig, resume: bool,
+           checkpoint: bool = True) -> None:
+    """Refuse a folder that holds another run, or a bad ``--out``; nothing is written before this check.
+
+    ``checkpoint``: also check the checkpoint against the log (done under the folder's lock).
+    """
     if os.path.exists(run_dir) and not os.path.isdir(run_dir):
         parser.error(f"--out: {run_dir} is a file, not a folder")
     parent = run_dir
@@ -239,13 +251,14 @@ def _claim(parser: argparse.ArgumentParser, run_dir: str, config: RunConfig, res
         parent = os.path.dirname(os.path.abspath(parent))
     if not os.path.isdir(parent) or not os.access(parent, os.W_OK | os.X_OK):
         parser.error(f"--out: {run_dir} cannot be created or written ({parent} is not a writable folder)")
+    _refuse_links(parser, run_dir)
     path = os.path.join(run_dir, "config.json")
     if not os.path.exists(path):
-        if resume:
+        if resume and not os.path.isdir(run_dir):
             parser.error(f"--resume: {run_dir} holds no run to resume")
         if os.path.isdir(run_dir) and set(os.listdir(run_dir)) - set(_OWN_FILES):
             parser.error(f"--out: {run_dir} is not empty and holds no run of this project; pick another folder")
-        return
+        return  # a new run, or one killed before its config.json (--resume starts it again)
     try:
         with open(path) as f:
             old = json.load(f)
@@ -260,6 +273,8 @@ def _claim(parser: argparse.ArgumentParser, run_dir: str, config: RunConfig, res
     changed = {k: (old[k], new[k]) for k in new if k not in _RESUMABLE_FIELDS and k in old and old[k] != new[k]}
     if changed:
         parser.error(f"--resume: {run_dir} holds another run; differing fields (old, new): {changed}")
+    if not checkpoint:
+        return
     try:
         ckpt = latest_checkpoint(run_dir)
         if ckpt is not None:
@@ -270,6 +285,77 @@ def _claim(parser: argparse.ArgumentParser, run_dir: str, config: RunConfig, res
                 raise CheckpointError(f"{log} has {have} rows, its checkpoint {ckpt} counts {rows}")
     except CheckpointError as e:
         parser.error(f"--resume: {e}")
+
+
+def _refuse_links(parser: argparse.ArgumentParser, run_dir: str) -> None:
+    """Exit 2 if the run folder's own files or folders are links: its writes must not land outside it."""
+    if not os.path.isdir(run_dir):
+        return
+    for name in sorted(os.listdir(run_dir)):
+        path = os.path.join(run_dir, name)
+        if os.path.islink(path):
+            parser.error(f"--out: {path} is a symbolic link; a run folder holds only its own files (remove the link)")
+        if name in _OWN_DIRS and os.path.isdir(path):
+            for root, dirs, files in os.walk(path):
+                for n in sorted(dirs + files):
+                    if os.path.islink(os.path.join(root, n)):
+                        parser.error(f"--out: {os.path.join(root, n)} is a symbolic link; a run folder holds "
+                                     "only its own files (remove the link)")
+
+
+def _lock(parser: argparse.ArgumentParser, run_dir: str) -> None:
+    """Hold ``run_dir``'s lock until :func:`main` returns; exit 2 naming the holder if another process has it.
+
+    An OS lock (flock): the kernel releases it when its holder dies, so a killed run's folder is
+    never locked out; processes forked by the run drop their copy (:func:`_forget_locks`).
+    """
+    os.makedirs(run_dir, exist_ok=True)
+    fd = os.open(os.path.join(run_dir, _LOCK), os.O_RDWR | os.O_CREAT | os.O_NOFOLLOW | os.O_CLOEXEC, 0o644)
+    try:
+        fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+    except BlockingIOError:
+        holder = _lock_holder(fd)
+        os.close(fd)
+        parser.error(f"--out: {run_dir} is in use by another run ({holder}); wait for it to end, or stop it first")
+    _held.append(fd)
+
+
+def _lock_holder(fd: int) -> str:
+    ino = os.fstat(fd).st_ino
+    try:  # Linux: "1: FLOCK  ADVISORY  WRITE <pid> <major>:<minor>:<inode> 0 EOF"
+        with open("/proc/locks") as f:
+            for line in f:
+                parts = line.split()
+                if "FLOCK" in parts and len(parts) >= 4 and parts[-3].endswith(f":{ino}"):
+                    return f"pid {parts[-4]}"
+    except OSError:
+        pass
+    return "another process"
+
+
+def _release_locks() -> None:
+    while _held:
+        os.close(_held.pop())
+
+
+def _forget_locks() -> None:
+    # In a process forked by the run (collector, learner): its copies of the lock would keep the
+    # folder locked after the run died; closing them releases nothing while the run lives.
+    while _held:
+        os.close(_held.pop())
+    if signal.getsignal(signal.SIGTERM) is _terminated:
+        signal.signal(signal.SIGTERM, signal.SIG_DFL)
+
+
+os.register_at_fork(after_in_child=_forget_locks)
+
+
+class _Stopped(KeyboardInterrupt):
+    """SIGTERM, raised where the run is (as Ctrl-C raises KeyboardInterrupt): the run stops as Ctrl-C stops it."""
+
+
+def _terminated(signum, frame):
+    raise _Stopped(signum)
 
 
 def _csv_rows(path: str) -> int:
@@ -300,9 +386,33 @@ def main(task: str, argv: Sequence[str] | None = None) -> list[str]:
     args = parser.parse_args(argv)
     configs = configs_from_args(parser, args, task)
     dirs = run_dirs(args)
-    for config, run_dir in zip(configs, dirs):
-        _claim(parser, run_dir, config, args.resume)
-    for config, run_dir in zip(configs, dirs):
+    on_main_thread = threading.current_thread() is threading.main_thread()  # signal handlers: the main thread's
+    previous = signal.signal(signal.SIGTERM, _terminated) if on_main_thread else None
+    try:
+        for config, run_dir in zip(configs, dirs):
+            # reads only: a folder refused for what it is gets no lock file
+            _claim(parser, run_dir, config, args.resume, checkpoint=False)
+            _lock(parser, run_dir)
+            _claim(parser, run_dir, config, args.resume)  # again, now that no other run can change it
+        for config, run_dir in zip(configs, dirs):
+            _train(parser, args, config, run_dir)
+    finally:
+        _release_locks()
+        if on_main_thread:
+            signal.signal(signal.SIGTERM, previous)
+    if args.plot:
+        from hacx_torchrl.figures import plot_learning_curves, plot_rnd_maps
+
+        plot_learning_curves(dirs, os.path.join(args.out, "learning_curves.png"))
+        for run_dir in dirs:
+            plot_rnd_maps(run_dir, os.path.join(run_dir, "rnd_maps.png"))
+    return dirs
+
+
+def _train(parser: argparse.ArgumentParser, args: argparse.Namespace, config: RunConfig, run_dir: str) -> None:
+    """Train one seed; a signal or a full disk ends it in one line, leaving a folder that resumes."""
+    trainer = None
+    try:
         trainer = build_run(config, run_dir, progress=not args.no_progress, device=args.device,
                             learn_threads=args.learn_threads, learn_processes=args.learn_processes)
         if args.resume:
@@ -312,12 +422,17 @@ def main(task: str, argv: Sequence[str] | None = None) -> list[str]:
                 parser.error(f"--resume: {e}")
             where = f"at episode {trainer.episode}" if resumed else "from the start (no checkpoint yet)"
             print(f"resumed {run_dir} {where}", file=sys.stderr)
+        trainer.logger.write_config()  # first: a folder with anything in it is recognisably a run's
         trainer.train()
-        print(summary(trainer), flush=True)
-    if args.plot:
-        from hacx_torchrl.figures import plot_learning_curves, plot_rnd_maps
-
-        plot_learning_curves(dirs, os.path.join(args.out, "learning_curves.png"))
-        for run_dir in dirs:
-            plot_rnd_maps(run_dir, os.path.join(run_dir, "rnd_maps.png"))
-    return dirs
+    except KeyboardInterrupt as e:
+        signum = e.args[0] if isinstance(e, _Stopped) else signal.SIGINT
+        at = "" if trainer is None else f" at episode {trainer.episode}"
+        print(f"{run_dir}: interrupted by {signal.Signals(signum).name}{at}; {intact(run_dir)}", file=sys.stderr)
+        sys.exit(128 + signum)
+    except OSError as e:
+        if e.errno not in (errno.ENOSPC, errno.EDQUOT):
+            raise
+        at = "" if trainer is None else f" at episode {trainer.episode}"
+        print(f"{run_dir}: {os.strerror(e.errno)}{at}; {intact(run_dir)} once there is space", file=sys.stderr)
+        sys.exit(1)
+    print(summary(trainer), flush=True)
