@@ -433,8 +433,16 @@ class Trainer:
         torch.manual_seed(seed)
 
     # ----- the loop -----
-    def train(self):
+    def train(self, until: int | None = None):
+        """Train to the budget; ``until`` stops after that many training episodes instead, as a pause does.
+
+        Stopping short of the budget skips the budget's final evaluation and checkpoint, so a
+        run's first ``until`` episodes log exactly what the full run logged for them (the
+        golden-log tests). Serial collection only: an episode collected ahead would be lost.
+        """
         cfg = self.config
+        if until is not None and cfg.collect == "ahead":
+            raise ValueError("Trainer.train: until needs collect='serial' (an episode collected ahead would be lost)")
         self._drop_stale_maps()
         bar = tqdm(total=cfg.episodes, initial=self.episode, disable=not cfg.progress, desc="train")
         if self.episode == 0:
@@ -443,7 +451,7 @@ class Trainer:
         try:
             if ahead is not None:
                 ahead.request(self.agent)
-            while not self._done():
+            while not self._done() and (until is None or self.episode < until):
                 self._train_episode(ahead, bar)
         finally:
             if ahead is not None:
