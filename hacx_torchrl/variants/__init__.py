@@ -1,0 +1,9 @@
+"""Deviations from the paper, each its own module attached through the core's extension points.
+
+Each variant says which paper rule it replaces, and docs/algorithm.md ("Variants") gives the
+measurement that justifies it (or that it is under ablation).
+"""
+
+from hacx_torchrl.variants.count_novelty import CountNovelty
+
+__all__ = ["CountNovelty"]
