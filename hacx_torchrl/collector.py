@@ -258,12 +258,9 @@ class HierarchicalCollector(Collector):
             names = spec.subgoal.names or ()
             self.frontier = FrontierReturn(cell=cfg.return_cell, lookahead=cfg.explore_return, patience=cfg.return_patience,
                                            rest_dims=[j for j, n in enumerate(names) if n.startswith("v")],
-                                           shrink=cfg.return_shrink, sight=cfg.return_sight)
+                                           shrink=cfg.return_shrink)
             self._sub_trace = np.empty((self.max_actions + 1, spec.subgoal.dim))
-        self.goal_return = cfg.goal_return  # ... and so do pi_g's, to the goal's cell once visited ...
-        self.goal_share = cfg.goal_return_share  # ... this share of them
-        self.route_lookahead = cfg.route_lookahead  # their route rows' subgoals (0: the return's own) ...
-        self.route_sight = cfg.route_sight  # ... kept in straight sight over visited cells
+        self.goal_return = cfg.goal_return  # ... and so do pi_g's, to the goal's cell once visited
         # a goal return's top-level proposals (state, end goal, subgoal): the batch's "route" rows
         self._routes = _TransitionStore(obs_dim, levels[-1].goal_dim, levels[-1].action_dim, 64) if cfg.goal_return else None
         self._route_open = False  # the last route row waits for its attempt's outcome
@@ -429,8 +426,7 @@ class HierarchicalCollector(Collector):
             self._return = [np.nan, np.nan, 0]  # return_distance, return_gap, return_steps
             if self._explore and len(frontier):  # (never in test episodes)
                 self._return[0] = frontier.plan(self._trace[0], self._rng)
-            elif self.goal_return and not test and (self.goal_share == 1 or self._rng.random() < self.goal_share) \
-                    and (goal := frontier.visited_cell(self._end_goal)) is not None:
+            elif self.goal_return and not test and (goal := frontier.visited_cell(self._end_goal)) is not None:
                 final = None  # pi_g: to the goal's cell, the end goal itself the last subgoal
                 if self._end_in_sub is not None:
                     final = frontier.rest(goal)
@@ -467,12 +463,8 @@ class HierarchicalCollector(Collector):
             if subgoal is not None:  # on the way back: the route's subgoal, untested, no noise
                 box = action_box(state, self.low[i], self.high[i], self.box[i])
                 subgoal = np.clip(subgoal, *box)
-                if not self._explore:  # a goal return's proposal (trainer's route_imitation) ...
-                    label = subgoal
-                    if self.route_lookahead or self.route_sight:  # ... or the route's, route_lookahead m ahead
-                        look = self.route_lookahead or self.frontier.lookahead
-                        label = np.clip(self.frontier.ahead(self._trace[self._steps], look, sight=self.route_sight), *box)
-                    self._routes.add(state, goal, label, state, goal, 0.0, False, _HA, self._episode)
+                if not self._explore:  # a goal return's proposal (trainer's route_imitation)
+                    self._routes.add(state, goal, subgoal, state, goal, 0.0, False, _HA, self._episode)
                     self._route_open = True  # "reached" is known after the attempt (_run_level)
                 return subgoal, False
             self._end_return()

@@ -41,13 +41,6 @@ RETURN_PATIENCE = 500
 # gave 0 of 6: one failed level-2 attempt (1,000 actions) outlasts it. False: the rule of the
 # committed --explore-return runs.
 RETURN_SHRINK = False
-# Stop each of the return's subgoals at the last cell of route in straight sight over visited cells
-# (HierarchyConfig.return_sight; the levels below head straight for their subgoal). Measured on the
-# slow spiral with route imitation (W = 100, seed 3, to 480 episodes): the hops shorten at every
-# corner, the ~366 m route no longer fits the top level's 40 attempts, and 38 % of pi_g's training
-# episodes ended short of 5,000 actions without the goal (0 % without; docs/results.md, session 25).
-# ROUTE_SIGHT applies it to what the top actor imitates only. False: the committed runs' rule.
-RETURN_SIGHT = False
 # pi_g's return to the goal (HierarchyConfig.goal_return; needs explore_return's graph): once a
 # training episode has visited the end goal's cell, pi_g's training episodes route there the
 # same way, so that the top level's rows under the task's own goal include routes that reach it.
@@ -55,14 +48,6 @@ RETURN_SIGHT = False
 # 32-59 times by 600-1,000 episodes, yet its greedy test never did: under that fixed goal the top
 # critic is -H for every subgoal (docs/results.md, "What the top critic ranks"). False: the paper's pi_g.
 GOAL_RETURN = False
-# With GOAL_RETURN: the share of pi_g's training episodes that route to the visited goal
-# (HierarchyConfig.goal_return_share); the others are the paper's pi_g, acting with noise and
-# subgoal tests from the start. Why an option: with every pi_g episode routed, pi_g's top actor
-# never acts in training once the goal's cell was visited, so its own proposals are never tested;
-# W = 100 seed 3's greedy episodes at 900 stop at (0.5, -1.2), its top re-proposing (0.3, -6.8)
-# behind the short wall until the actions run out (docs/results.md, session 26). 1.0: the
-# committed --goal-return runs (and no extra random draw, so they reproduce).
-GOAL_RETURN_SHARE = 1.0
 # With GOAL_RETURN: the weight of pi_g's top actor imitating a goal return's subgoals
 # (TrainerConfig.route_imitation; squared distance in subgoal units). Why an option: with the goal
 # return, greedy pi_g still never reached the spiral's goal, its top critic rating untried subgoals
@@ -77,25 +62,6 @@ ROUTE_IMITATION = 0.0
 # halving their lookahead after a miss, and only "reached" teaches the actor those shorter hops.
 ROUTE_ROWS = "all"
 ROUTE_ROWS_CHOICES = ("all", "reached")
-# The subgoal those rows hold (HierarchyConfig.route_lookahead): the route's, this many m ahead of the
-# row's state; 0: the one the return proposed (EXPLORE_RETURN m ahead). Why an option: from the final
-# checkpoint of route imitation at W = 100 with reached rows, seed 3 (greedy success 0.56 at 1,000
-# episodes; its failing episodes stay at the spiral's start, the top level proposing the route's
-# subgoal 8 m south behind a short wall), 3,000 more top-actor steps on the same rows relabelled
-# 5 m ahead gave 7 of 8 greedy test episodes at the goal, against 3 of 8 with their own 10 m labels
-# (the same steps, states and test episodes; docs/results.md, session 24). 0: the committed runs'.
-ROUTE_LOOKAHEAD = 0.0
-# With ROUTE_IMITATION: a route row's subgoal is the last cell of that much route in straight sight
-# over visited cells (HierarchyConfig.route_sight), the return's own proposal unchanged. Why an option:
-# W = 100 seeds 3 and 4 end at greedy success 0.56 / 0.68, their top actors copying the routes' 10 m
-# subgoal behind the short wall south of the spiral's start; from their final checkpoints, the rows
-# relabelled with sight and 3,000 actor steps gave 8 / 8 greedy successes each (3 / 8 and 4 / 8 on
-# their own labels; seed 2: 5 / 8 against 7 / 8), the median hop still 9.3-9.4 m. In full runs
-# (seeds 0 / 1 / 3 / 4) it did not carry over: final success 0.08 / 0.62 / 0.92 / 0.92 against 1.00 /
-# 1.00 / 0.56 / 0.68 without, and a lower mean over the evaluations on each seed (docs/results.md, session 25).
-# Applied to the returns themselves (RETURN_SIGHT) it shortens their hops at every corner and 38 % of
-# pi_g's training episodes ran out of the top level's 40 attempts. False: the committed runs' rule.
-ROUTE_SIGHT = False
 HIDDEN = (64, 64, 64)  # HAC: 3 x 64 ReLU
 GAMMA = 0.98  # HAC
 CHAC_ETA = 0.5  # CHAC: weight of the extrinsic reward
@@ -133,30 +99,6 @@ GOAL_INPUT = "absolute"
 # is not solved").
 PENALTY_GOALS = ("goal", "also-subgoal")
 PENALTY_GOAL = "goal"
-# Heads of each level's pi_g critic, valued by their minimum. 1: HAC's single critic. 2: TD3's
-# clipped double-Q (Fujimoto et al. 2018). Why an option: on the slow-point spiral the top
-# level's critic fits its data (Q -1.3 on its hindsight-action rows, -38.5 on its penalty rows)
-# but rates its own greedy subgoals -0.3 from every state, and its TD target bootstraps from
-# that value, so the -1 per attempt never adds up (docs/results.md, "The top critic's bootstrap").
-CRITIC_HEADS = 1
-# Candidate subgoals per row that train the top level's actor (not pi_e's) towards its
-# critic's best (HACLoss actor_search). 0: HAC's DDPG actor alone. Why an option:
-# with two critic heads the slow-point spiral's top actor proposes subgoals its critic rates
-# -4 to -5.4 where the critic's best corridor cell is rated -1.7 to -3.2, 25-75 % of them in
-# walls: DDPG's gradient does not find its critic's maximum (docs/results.md, "The top
-# critic's bootstrap").
-ACTOR_SEARCH = 0
-# Candidates of the top level's critic search at acting time (HierarchyConfig.policy_search):
-# pi_g acts by its critic's best of its actor's subgoal and this many fixed points in its box.
-# 0: HAC's actor. Why an option: actor_search left the actor's subgoals rated -10 where its
-# critic's best was -4 (docs/results.md, "The top actor trained towards its critic's best
-# candidate").
-POLICY_SEARCH = 0
-# What the searching level's TD target bootstraps from. actor: DDPG's Q(s', pi(s')), the search
-# being a policy-improvement step on the actor's critic. search: the same search at s' (QT-Opt's);
-# 257 candidates x 2 heads at batch 256 cost ~60 ms per update against ~10 (docs/results.md).
-SEARCH_TARGETS = ("actor", "search")
-SEARCH_TARGET = "actor"
 
 # How training episodes are collected. serial: HAC's loop, each episode acting with the actors
 # its predecessor's updates left. ahead: the next episode runs in a second process
@@ -172,11 +114,6 @@ PRETRAIN_EPISODES = 30  # HAC's four rooms: 30 pre-training episodes
 UPDATES = 40  # HAC: updates per level per episode
 BATCH_SIZE = 1024  # HAC
 LR = 1e-3  # HAC: Adam, actors and critics
-# HER's action penalty on level 0's actor (weight of mean(normalised action ** 2) in its loss).
-# HAC has none (0); HER's code uses 1.0. Measured on ant four rooms (docs/results.md, "Why the
-# ant stalls on some seeds"): level 0's actor is at its bounds after the first episode's updates
-# and stays there on some seeds; 0.1 delays that but did not keep seed 4 off its bounds.
-ACTION_L2 = 0.0
 # A penalty on every level's actor tanh argument z (weight of mean(z ** 2) in its loss) and a
 # margin m keeping every level's clipped TD target in [-(1 - m) H, 0]. HAC has neither (0, 0).
 # Why options: a saturated tanh or a sigmoid critic whose targets are all -H gets no gradient
@@ -214,12 +151,6 @@ EXPLORE_REWARDS = ("current", "stored")
 # transition). Measured on the slow-point open field: with "current" a phase's rows are ~2 % of
 # pi_e's buffer, so its sampled "new" share is ~0.0005 (docs/results.md "When pi_e's reward is judged").
 EXPLORE_REWARD = "current"
-# Share of each of pi_e's batches drawn from its rows that pay it (a hindsight action whose next
-# state is new under the rule above); the rest uniform, as every other level's. 0: all uniform
-# (HAC's sampling, the paper's). Why an option: on the slow-point spiral 0.1-0.2 % of pi_e's rows
-# are new under the current predictor, all 140+ m along the corridor, so a uniform batch of 256
-# holds fewer than one and its critic never learns the way there (docs/results.md, "pi_e on the spiral").
-EXPLORE_NEW_SHARE = 0.0
 RND_EPSILON = 0.5  # this project: novelty threshold, in units of the target codes' spread (RNDCurriculum)
 RND_UPDATE_STEPS = 500  # this project: Adam steps of the end-of-phase "large update" (the paper gives no size)
 

@@ -23,8 +23,6 @@ from hacx_torchrl.frontier import shortest_paths, walk_ahead
 from hacx_torchrl.goal_env import GoalEnv
 from hacx_torchrl.hierarchy import Hierarchy
 from hacx_torchrl.level import action_box
-from hacx_torchrl.loss import best_candidate
-from hacx_torchrl.policy_search import search_action
 from hacx_torchrl.transition import TransitionType
 
 __all__ = ["level_goal_space", "hindsight_goal_stats", "actor_saturation", "q_action_spread", "greedy_reach",
@@ -167,12 +165,8 @@ def bootstrap_rows(agent: Hierarchy, index: int, batch: TensorDictBase) -> list[
 
 
 def _policy(agent: Hierarchy, index: int):
-    """Level ``index``'s greedy action as the collector takes it: ``fn(observation, goal)``, its actor or, on a
-    top level with ``policy_search``, its critic's search (:func:`~hacx_torchrl.policy_search.search_action`)."""
-    level = agent.levels[index]
-    if index == agent.num_levels - 1 and agent.config.policy_search:
-        return lambda *inputs: search_action(level.actor.module, level.critic.module, list(inputs), agent.search_points)[1]
-    return level.actor.module
+    """Level ``index``'s greedy action as the collector takes it: ``fn(observation, goal)``, its actor."""
+    return agent.levels[index].actor.module
 
 
 def _greedy_subgoals(agent: Hierarchy, index: int, batch: TensorDictBase, caller: str) -> tuple[np.ndarray, ...]:
@@ -230,8 +224,7 @@ def candidate_search(agent: Hierarchy, index: int, batch: TensorDictBase, *, can
     """Does level ``index``'s actor find its critic's best? Against ``candidates`` uniform actions per row.
 
     Per row of ``batch`` (a level's rows) the candidates are drawn uniformly in the actor's box
-    at the row's state (``GoalActor.box``, where ``--actor-search`` draws them) and rated by the
-    critic. Returns ``beaten``: the share of rows where the best candidate is rated above the
+    at the row's state (``GoalActor.box``) and rated by the critic. Returns ``beaten``: the share of rows where the best candidate is rated above the
     actor's own action; ``beaten_by_1``: where it is rated more than 1 (one action's reward)
     above; ``q_actor`` / ``q_best``: their mean Q; ``distance``: the median distance between the
     actor's action and the best candidate over the beaten rows (NaN if none).
@@ -246,7 +239,12 @@ def candidate_search(agent: Hierarchy, index: int, batch: TensorDictBase, *, can
     inputs = list(_inputs(batch, False))
     action = actor(*inputs)
     q = critic(*inputs, action).reshape(-1)
-    q_best, best = best_candidate(actor, critic, inputs, candidates, generator=generator)
+    low, high = actor.box(inputs[0])
+    cand = low + torch.rand((candidates, *low.shape), generator=generator, device=low.device) * (high - low)
+    rows = cand.shape[1]  # candidate-major: row i of candidate j at j * rows + i
+    q_best, j = critic(*[x.repeat(candidates, 1) for x in inputs], cand.reshape(candidates * rows, -1)).reshape(
+        candidates, rows).max(0)
+    best = cand[j, torch.arange(rows, device=cand.device)]
     beaten = q_best > q
     far = (action - best).norm(dim=-1)[beaten]
     return {"beaten": float(beaten.float().mean()), "beaten_by_1": float((q_best > q + 1.0).float().mean()),

@@ -24,7 +24,7 @@ import torch
 
 import hacx_envs
 from hacx_torchrl.checkpoint import CheckpointError, intact, latest_checkpoint, verify
-from hacx_torchrl.defaults import ACTION_L2, DOMAIN_DEFAULTS, PREACT_L2, TARGET_MARGIN, WALKER_DEFAULTS
+from hacx_torchrl.defaults import DOMAIN_DEFAULTS, PREACT_L2, TARGET_MARGIN, WALKER_DEFAULTS
 from hacx_torchrl.goal_env import GoalEnv
 from hacx_torchrl.hierarchy import Hierarchy, preset
 from hacx_torchrl.rnd import RNDCurriculum
@@ -34,7 +34,7 @@ from hacx_torchrl.trainer import Trainer, TrainerConfig
 __all__ = ["DOMAIN_DEFAULTS", "WALKER_DEFAULTS", "build_parser", "build_run", "check_output_file", "configs_from_args",
            "main", "open_run", "rebuild_run"]
 
-_EXPLORATION_FIELDS = ("noise", "random_action_prob", "pretrain", "action_l2", "preact_l2", "target_margin")
+_EXPLORATION_FIELDS = ("noise", "random_action_prob", "pretrain", "preact_l2", "target_margin")
 # may change when a run is resumed (a longer budget, other evaluations); every other field may not
 _RESUMABLE_FIELDS = ("episodes", "steps", "eval_every", "test_episodes", "checkpoint_every", "layout")  # layout: a path
 _LOCK = "run.lock"  # flock'ed by the run writing the folder, for its whole life (released when it dies)
@@ -173,13 +173,9 @@ def build_run(config: RunConfig, run_dir: str, *, progress: bool = True, device:
         horizon = [config.horizon] * (config.levels - 1) + [config.top_horizon]
     overrides = {"tau": config.tau, "explore_critic": config.explore_critic, "input_scale": config.input_scale,
                  "goal_input": config.goal_input, "subgoal_range": config.subgoal_range,
-                 "penalty_goals": config.penalty_goals, "critic_heads": config.critic_heads,
-                 "policy_search": config.policy_search, "search_target": config.search_target,
+                 "penalty_goals": config.penalty_goals,
                  "explore_return": config.explore_return, "goal_return": config.goal_return == "on",
-                 "goal_return_share": config.goal_return_share,
-                 "return_patience": config.return_patience, "return_shrink": config.return_shrink == "on",
-                 "return_sight": config.return_sight == "on", "route_lookahead": config.route_lookahead,
-                 "route_sight": config.route_sight == "on"}
+                 "return_patience": config.return_patience, "return_shrink": config.return_shrink == "on"}
     if config.noise is not None:
         overrides["noise"] = config.noise[0] if len(config.noise) == 1 else list(config.noise)
     if config.random_action_prob is not None:
@@ -196,11 +192,9 @@ def build_run(config: RunConfig, run_dir: str, *, progress: bool = True, device:
         checkpoint_every=config.checkpoint_every, seed=config.seed, progress=progress,
         device=device, learn_threads=learn_threads, learn_processes=learn_processes,
         explore_reward=config.explore_reward, collect=config.collect,
-        explore_new_share=config.explore_new_share,
-        action_l2=ACTION_L2 if config.action_l2 is None else config.action_l2,
         preact_l2=PREACT_L2 if config.preact_l2 is None else config.preact_l2,
         target_margin=TARGET_MARGIN if config.target_margin is None else config.target_margin,
-        actor_search=config.actor_search, route_imitation=config.route_imitation,
+        route_imitation=config.route_imitation,
         route_rows=config.route_rows,
     )
     return Trainer(env, hierarchy, cfg, run_dir=run_dir, rnd=rnd, run_config=config.to_dict())

@@ -19,7 +19,7 @@ critic). The return's target is a visited cell drawn with Go-Explore's count wei
 from __future__ import annotations
 
 import heapq
-from typing import Callable, Mapping, Sequence
+from typing import Mapping, Sequence
 
 import numpy as np
 import torch
@@ -46,17 +46,12 @@ def shortest_paths(edges: Sequence[Mapping[int, float]], source: int) -> tuple[n
     return dist, nxt, hops
 
 
-def walk_ahead(distance: np.ndarray, next_hop: np.ndarray, cell: int, target: int, lookahead: float,
-               sees: Callable[[int], bool] | None = None) -> int:
+def walk_ahead(distance: np.ndarray, next_hop: np.ndarray, cell: int, target: int, lookahead: float) -> int:
     """The first node on ``cell``'s shortest way to ``target`` at least ``lookahead`` closer to it
-    (or ``target``), with ``distance`` / ``next_hop`` from :func:`shortest_paths` from ``target``;
-    ``sees``: the walk stops before the first node after the next hop that it rejects."""
-    start, first = distance[cell], cell
+    (or ``target``), with ``distance`` / ``next_hop`` from :func:`shortest_paths` from ``target``."""
+    start = distance[cell]
     while cell != target and start - distance[cell] < lookahead:
-        nxt = int(next_hop[cell])
-        if sees is not None and cell != first and not sees(nxt):
-            break
-        cell = nxt
+        cell = int(next_hop[cell])
     return cell
 
 
@@ -72,10 +67,6 @@ class FrontierReturn:
             ahead (down to one cell), and ``lookahead`` again after one that gained: the levels
             below head straight for their subgoal, and the state ``lookahead`` m of path ahead may
             lie behind a wall (``False``: always ``lookahead``).
-        sight: each subgoal is the last cell of the route (within ``lookahead``) that the straight
-            segment from the asking cell's centre reaches over visited cells only: no subgoal hides
-            behind an unvisited region (a wall, on a maze) for levels that head straight for it
-            (``False``: ``lookahead`` m of route on, wherever that lies).
 
     :meth:`record` adds one episode's states: their end-goal positions ``[n, 2]`` (consecutive,
     so that the cells they cross are joined) and their subgoal projections ``[n, d]`` (a cell
@@ -101,13 +92,13 @@ class FrontierReturn:
     """
 
     def __init__(self, *, cell: float, lookahead: float, patience: int, rest_dims: Sequence[int] = (),
-                 shrink: bool = False, sight: bool = False) -> None:
+                 shrink: bool = False) -> None:
         if not (np.isfinite(cell) and cell > 0) or not (np.isfinite(lookahead) and lookahead > 0):
             raise ValueError(f"FrontierReturn: cell and lookahead must be finite numbers > 0, got {cell}, {lookahead}")
         if not (isinstance(patience, (int, np.integer)) and patience >= 1):
             raise ValueError(f"FrontierReturn: patience must be an int >= 1 (actions), got {patience!r}")
         self.cell, self.lookahead, self.patience = float(cell), float(lookahead), int(patience)
-        self.rest_dims, self.shrink, self.sight = list(rest_dims), bool(shrink), bool(sight)
+        self.rest_dims, self.shrink = list(rest_dims), bool(shrink)
         self._index: dict[tuple[int, int], int] = {}
         self._keys: list[tuple[int, int]] = []
         self._neighbours: list[dict[int, float]] = []  # neighbour -> centre distance (m)
@@ -223,29 +214,12 @@ class FrontierReturn:
         self.final_stretch |= final
         return subgoal
 
-    def ahead(self, xy: np.ndarray, lookahead: float, *, sight: bool | None = None) -> np.ndarray | None:
-        """The subgoal ``lookahead`` m of the current route ahead of ``xy``'s cell (the ``final`` one
-        where the target lies within it; ``sight``, default the return's own: kept in sight as
-        the class says), without moving the return on; ``None`` without a route. (A goal return's
-        rows for ``route_imitation`` may be labelled otherwise than the return proposes.)"""
-        return None if self._distance is None else self._walk(self._cell_of(xy), lookahead, sight)[0]
-
-    def _walk(self, c: int, lookahead: float, sight: bool | None = None) -> tuple[np.ndarray, bool]:
-        """The route's subgoal ``lookahead`` m ahead of cell ``c`` (``sight``, default the return's own:
-        or the last cell before that one in straight sight of ``c``), and whether it is the ``final`` one."""
-        sees = (lambda b: self.in_sight(c, b)) if (self.sight if sight is None else sight) else None
-        ahead = walk_ahead(self._distance, self._next, c, self._target, lookahead, sees)
+    def _walk(self, c: int, lookahead: float) -> tuple[np.ndarray, bool]:
+        """The route's subgoal ``lookahead`` m ahead of cell ``c``, and whether it is the ``final`` one."""
+        ahead = walk_ahead(self._distance, self._next, c, self._target, lookahead)
         if ahead == self._target and self._final is not None:
             return self._final.copy(), True
         return self.rest(ahead), False
-
-    def in_sight(self, a: int, b: int) -> bool:
-        """Whether the segment between cells ``a`` and ``b``'s centres crosses visited cells only
-        (sampled every quarter cell, ends included)."""
-        pa, pb = self._centres[a], self._centres[b]
-        n = int(np.ceil(np.linalg.norm(pb - pa) / (0.25 * self.cell))) + 1
-        keys = np.floor((pa + np.linspace(0.0, 1.0, max(n, 2))[:, None] * (pb - pa)) / self.cell).astype(np.int64)
-        return all(tuple(key) in self._index for key in keys.tolist())
 
     @property
     def remaining(self) -> float:

@@ -15,7 +15,6 @@ from torch import nn
 from hacx_envs.goal_spec import HierarchySpec
 from hacx_torchrl import defaults as D
 from hacx_torchrl.level import Level
-from hacx_torchrl.policy_search import SearchPolicy, search_action, search_points
 
 __all__ = ["HierarchyConfig", "Hierarchy", "PRESETS", "preset"]
 
@@ -52,21 +51,10 @@ class HierarchyConfig:
         return_shrink: the return's next subgoal lies half as far ahead after an attempt that
             gained less than a cell (down to ``return_cell``), ``explore_return`` m again after one
             that gained.
-        return_sight: each of the return's subgoals is the last cell of its ``explore_return`` m of
-            route in straight sight over visited cells (``FrontierReturn(sight=True)``): no subgoal
-            behind a wall for levels that head straight for theirs.
         goal_return: with ``explore_return``, pi_g's training episodes too first route over that
             graph to the end goal's cell once one was visited, the end goal itself the last
             subgoal, the levels below exploring on that last stretch (test episodes never route;
             this project's option).
-        goal_return_share: with ``goal_return``, the probability that a pi_g training episode routes to
-            the visited goal (the others act as the paper's pi_g; this project's option).
-        route_lookahead: with ``goal_return``, the subgoal a goal return's ``"route"`` row holds (what
-            ``route_imitation`` imitates): the route's subgoal this many m ahead of the row's state
-            (0: the one the return proposed, ``explore_return`` m ahead; this project's option).
-        route_sight: with ``goal_return``, a route row's subgoal is the last cell of that much route
-            (``route_lookahead``, or ``explore_return``) in straight sight over visited cells, the
-            return's own proposal unchanged (``FrontierReturn.ahead(sight=True)``; this project's option).
         explore_critic: pi_e's critic output, ``"sigmoid"`` (HAC's, the default) or
             ``"linear"`` (:class:`~hacx_torchrl.level.BoundedCritic`; this project's option).
         input_scale: the networks' inputs, ``"raw"`` (HAC's), ``"bounds"`` (coordinates
@@ -90,16 +78,6 @@ class HierarchyConfig:
             row, reward -H, no bootstrap: proposing the goal itself from there is not reached
             either); skipped where the attempt passed within the goal threshold of it. On the
             top level the subgoal's end-goal coordinates are used. This project's option.
-        critic_heads: heads of each level's pi_g critic, valued by their minimum (per level or
-            one for all; HAC: 1; 2 is TD3's clipped double-Q against the optimism of a critic
-            that the actor climbs; this project's option). pi_e's critic keeps one.
-        policy_search: ``n`` (HAC: 0, none): the top level's pi_g acts by its critic's best of its
-            actor's own subgoal and ``n`` fixed candidates in its box
-            (:mod:`~hacx_torchrl.policy_search`; not pi_e; this project's option).
-        search_target: what that level's TD target bootstraps from with ``policy_search``:
-            ``"actor"`` (DDPG's ``Q(s', pi(s'))``: the critic values the actor, and the search is a
-            policy-improvement step on it) or ``"search"`` (the same search at ``s'``, QT-Opt's; costs
-            ``n + 1`` critic evaluations per row and update).
         hidden: hidden layer sizes of every actor and critic (HAC: 3x64).
         gamma: discount (HAC: 0.98).
         q_bound: critic bound per level; ``None`` means H (HAC). A one-level agent
@@ -120,19 +98,12 @@ class HierarchyConfig:
     return_cell: float = D.RETURN_CELL
     return_patience: int = D.RETURN_PATIENCE
     return_shrink: bool = D.RETURN_SHRINK
-    return_sight: bool = D.RETURN_SIGHT
     goal_return: bool = D.GOAL_RETURN
-    goal_return_share: float = D.GOAL_RETURN_SHARE
-    route_lookahead: float = D.ROUTE_LOOKAHEAD
-    route_sight: bool = D.ROUTE_SIGHT
     explore_critic: str = D.EXPLORE_CRITIC
     input_scale: str = D.INPUT_SCALE
     goal_input: str = D.GOAL_INPUT
     subgoal_range: Sequence[float | None] | None = None
     penalty_goals: str = D.PENALTY_GOAL
-    critic_heads: int | Sequence[int] = D.CRITIC_HEADS
-    policy_search: int = D.POLICY_SEARCH
-    search_target: str = D.SEARCH_TARGET
     hidden: Sequence[int] = D.HIDDEN
     gamma: float = D.GAMMA
     q_bound: float | Sequence[float] | None = None
@@ -160,14 +131,6 @@ class HierarchyConfig:
         for kind in self.per_level("exploration"):
             if kind not in _KINDS:
                 raise ValueError(f"HierarchyConfig.exploration: allowed values are {_KINDS}, got {kind!r}")
-        for n in self.per_level("critic_heads"):
-            if not _is_int(n) or n < 1:
-                raise ValueError(f"HierarchyConfig.critic_heads must be an int >= 1 per level, got {self.critic_heads!r}")
-        if not _is_int(self.policy_search) or self.policy_search < 0:
-            raise ValueError(f"HierarchyConfig.policy_search must be an int >= 0, got {self.policy_search!r}")
-        if self.search_target not in D.SEARCH_TARGETS:
-            raise ValueError(f"HierarchyConfig.search_target: allowed values are {D.SEARCH_TARGETS}, "
-                             f"got {self.search_target!r}")
         kinds = self.per_level("exploration")
         if "rnd" in kinds[:-1]:
             raise ValueError("HierarchyConfig.exploration: 'rnd' (pi_e) is supported on the top level only")
@@ -181,26 +144,12 @@ class HierarchyConfig:
         if self.explore_return and (kinds[-1] != "rnd" or self.levels < 2):
             raise ValueError(f"HierarchyConfig.explore_return applies to a hierarchy with pi_e on its top level "
                              f"(exploration 'rnd', levels > 1), got {kinds} ({self.levels} levels)")
-        for name in ("return_shrink", "return_sight"):
-            v = getattr(self, name)
-            if not isinstance(v, bool) or (v and not self.explore_return):
-                raise ValueError(f"HierarchyConfig.{name} must be a bool, True only with explore_return > 0 (the "
-                                 f"return it shapes), got {v!r} with explore_return {self.explore_return!r}")
+        if not isinstance(self.return_shrink, bool) or (self.return_shrink and not self.explore_return):
+            raise ValueError(f"HierarchyConfig.return_shrink must be a bool, True only with explore_return > 0 (the "
+                             f"return it shapes), got {self.return_shrink!r} with explore_return {self.explore_return!r}")
         if not isinstance(self.goal_return, bool) or (self.goal_return and not self.explore_return):
             raise ValueError(f"HierarchyConfig.goal_return must be a bool, True only with explore_return > 0 (the "
                              f"graph it routes over), got {self.goal_return!r} with explore_return {self.explore_return!r}")
-        if not _is_real(self.goal_return_share) or not 0 < self.goal_return_share <= 1 \
-                or (self.goal_return_share != 1 and not self.goal_return):
-            raise ValueError(f"HierarchyConfig.goal_return_share must be a number in (0, 1], < 1 only with goal_return "
-                             f"(the episodes it shares), got {self.goal_return_share!r} with goal_return "
-                             f"{self.goal_return!r}")
-        if not _is_real(self.route_lookahead) or not math.isfinite(self.route_lookahead) or self.route_lookahead < 0 \
-                or (self.route_lookahead and not self.goal_return):
-            raise ValueError(f"HierarchyConfig.route_lookahead must be a finite number >= 0, > 0 only with goal_return "
-                             f"(the routes it labels), got {self.route_lookahead!r} with goal_return {self.goal_return!r}")
-        if not isinstance(self.route_sight, bool) or (self.route_sight and not self.goal_return):
-            raise ValueError(f"HierarchyConfig.route_sight must be a bool, True only with goal_return (the routes it "
-                             f"labels), got {self.route_sight!r} with goal_return {self.goal_return!r}")
         if self.explore_critic not in D.EXPLORE_CRITICS:
             raise ValueError(f"HierarchyConfig.explore_critic: allowed values are {D.EXPLORE_CRITICS}, "
                              f"got {self.explore_critic!r}")
@@ -348,7 +297,6 @@ class Hierarchy(TensorDictModuleBase):
                     q_bound=q_bound,
                     explore=kinds[i] == "rnd",
                     explore_critic=config.explore_critic,
-                    critic_heads=config.per_level("critic_heads")[i],
                     input_scale=scale,
                     goal_projection=proj.get("end_goal" if i == k - 1 else "subgoal"),
                     action_projection=proj.get("subgoal") if i > 0 else None,
@@ -357,9 +305,6 @@ class Hierarchy(TensorDictModuleBase):
                 )
             )
         self.levels = nn.ModuleList(levels)
-        n = config.policy_search
-        points = search_points(n, levels[-1].action_dim) if n else np.zeros((0, levels[-1].action_dim))
-        self.register_buffer("search_points", torch.as_tensor(points, dtype=torch.float32), persistent=False)
 
     @property
     def num_levels(self) -> int:
@@ -369,21 +314,14 @@ class Hierarchy(TensorDictModuleBase):
         obs = tensordict.get("observation")
         goal = tensordict.get("desired_goal")
         for level in reversed(self.levels):
-            if level is self.levels[-1] and self.config.policy_search:
-                goal = search_action(level.actor.module, level.critic.module, [obs, goal], self.search_points)[1]
-            else:
-                goal = level.actor.module(obs, goal)
+            goal = level.actor.module(obs, goal)
         tensordict.set("action", goal)
         return tensordict
 
     def numpy_actors(self) -> tuple[list, object | None]:
-        """Frozen numpy copies of every level's actor (and of pi_e) for the collector; with
-        ``policy_search`` the top level's is a :class:`~hacx_torchrl.policy_search.SearchPolicy`."""
+        """Frozen numpy copies of every level's actor (and of pi_e) for the collector."""
         with torch.no_grad():
             actors = [lvl.actor.module.numpy_snapshot() for lvl in self.levels]
             top = self.levels[-1]
-            if self.config.policy_search:
-                actors[-1] = SearchPolicy(actors[-1], top.critic.module.numpy_snapshot(),
-                                          self.search_points.cpu().double().numpy())
             explorer = top.explore_actor.module.numpy_snapshot() if top.has_explorer else None
         return actors, explorer

@@ -201,9 +201,6 @@ class BoundedCritic(nn.Module):
     ``input_scale`` divides ``[s, g, a]`` as in :class:`GoalActor`; ``goal_projection`` and
     ``action_projection`` (a subgoal action) feed ``g`` and ``a`` as offsets from the state's
     projection into their spaces, as :class:`GoalActor`'s ``goal_projection``.
-    ``heads > 1`` keeps that many independently initialised MLPs (TD3's clipped double-Q
-    with ``heads=2``): the critic's value is their minimum (what the actor climbs and the TD
-    target bootstraps from), and each head is regressed on its own (:meth:`head_values`).
 
     Examples:
         >>> import torch
@@ -226,11 +223,8 @@ class BoundedCritic(nn.Module):
         input_scale: Sequence[float] | np.ndarray | None = None,
         goal_projection: tuple[np.ndarray, np.ndarray] | None = None,
         action_projection: tuple[np.ndarray, np.ndarray] | None = None,
-        heads: int = 1,
     ) -> None:
         super().__init__()
-        if isinstance(heads, bool) or not isinstance(heads, int) or heads < 1:
-            raise ValueError(f"BoundedCritic: heads must be an int >= 1, got {heads!r}")
         if q_bound <= q_init:
             raise ValueError(f"BoundedCritic: q_bound must be > q_init={q_init}, got {q_bound}")
         if output not in ("sigmoid", "linear"):
@@ -239,8 +233,6 @@ class BoundedCritic(nn.Module):
         self.q_bound = float(q_bound)
         self.q_offset = -math.log(q_bound / q_init - 1.0)
         self.net = _mlp(obs_dim + goal_dim + action_dim, 1, hidden)
-        # heads beyond the first; absent with one head, so HAC's critic keeps its state_dict
-        self.twins = nn.ModuleList([_mlp(obs_dim + goal_dim + action_dim, 1, hidden) for _ in range(heads - 1)])
         _input_scale(self, obs_dim + goal_dim + action_dim, input_scale)
         _projection(self, "goal_proj", obs_dim, goal_dim, goal_projection)
         _projection(self, "action_proj", obs_dim, action_dim, action_projection)
@@ -254,12 +246,8 @@ class BoundedCritic(nn.Module):
         x = torch.cat([observation, *goal, action], -1)
         return x if self.in_scale is None else x / self.in_scale
 
-    @property
-    def heads(self) -> int:
-        return 1 + len(self.twins)
-
     def logits(self, observation: torch.Tensor, *inputs: torch.Tensor) -> torch.Tensor:
-        """The first head's sigmoid argument ``MLP(...) + q_offset`` (where a saturated critic shows; sigmoid output only)."""
+        """The sigmoid argument ``MLP(...) + q_offset`` (where a saturated critic shows; sigmoid output only)."""
         return self.net(self._features(observation, *inputs)) + self.q_offset
 
     def _value(self, net: nn.Module, x: torch.Tensor) -> torch.Tensor:
@@ -267,20 +255,8 @@ class BoundedCritic(nn.Module):
             return net(x) - self.q_init
         return -self.q_bound * torch.sigmoid(net(x) + self.q_offset)
 
-    def head_values(self, observation: torch.Tensor, *inputs: torch.Tensor) -> torch.Tensor:
-        """Every head's value, ``[..., heads]`` (the regression's view of the critic)."""
-        x = self._features(observation, *inputs)
-        return torch.cat([self._value(net, x) for net in (self.net, *self.twins)], -1)
-
     def forward(self, observation: torch.Tensor, *inputs: torch.Tensor) -> torch.Tensor:
-        if self.heads == 1:
-            return self._value(self.net, self._features(observation, *inputs))
-        return self.head_values(observation, *inputs).amin(-1, keepdim=True)
-
-    def numpy_snapshot(self) -> "_NumpyCritic":
-        """A frozen float64 numpy copy (the value, the heads' minimum, ``[rows]``), for the collector's
-        critic search (:class:`~hacx_torchrl.policy_search.SearchPolicy`)."""
-        return _NumpyCritic(self)
+        return self._value(self.net, self._features(observation, *inputs))
 
 
 def _numpy_layers(net: nn.Module) -> list[tuple[np.ndarray, np.ndarray]]:
@@ -292,31 +268,6 @@ def _numpy_mlp(layers: list[tuple[np.ndarray, np.ndarray]], x: np.ndarray) -> np
     for hw, hb in hidden:
         x = np.maximum(x @ hw + hb, 0.0)
     return x @ w + b
-
-
-class _NumpyCritic:
-    def __init__(self, critic: BoundedCritic) -> None:
-        self.heads = [_numpy_layers(net) for net in (critic.net, *critic.twins)]
-        self.in_scale = _numpy(critic.in_scale)
-        self.goal_proj, self.goal_proj_offset = _numpy(critic.goal_proj), _numpy(critic.goal_proj_offset)
-        self.action_proj, self.action_proj_offset = _numpy(critic.action_proj), _numpy(critic.action_proj_offset)
-        self.goal_dim, self.output, self.q_init = critic.goal_dim, critic.output, critic.q_init
-        self.q_bound, self.q_offset = critic.q_bound, critic.q_offset
-
-    def __call__(self, observation: np.ndarray, *inputs: np.ndarray) -> np.ndarray:
-        *goal, action = inputs
-        if goal:
-            goal = [_numpy_relative(goal[0], observation, self.goal_proj, self.goal_proj_offset)]
-        action = _numpy_relative(action, observation, self.action_proj, self.action_proj_offset)
-        x = np.concatenate([observation, *goal, action], -1)
-        if self.in_scale is not None:
-            x = x / self.in_scale
-        return np.min([self._value(_numpy_mlp(layers, x)[..., 0]) for layers in self.heads], 0)
-
-    def _value(self, out: np.ndarray) -> np.ndarray:
-        if self.output == "linear":
-            return out - self.q_init
-        return -self.q_bound * 0.5 * (1.0 + np.tanh(0.5 * (out + self.q_offset)))  # the sigmoid, without overflow
 
 
 class Level(nn.Module):
@@ -343,8 +294,6 @@ class Level(nn.Module):
         noise: Gaussian noise std as a fraction of the action half-range.
         random_action_prob: probability of a uniform random action in training.
         q_bound: the critic's bound (default ``horizon``, HAC's ``-H``).
-        critic_heads: heads of pi_g's critic, valued by their minimum (1: HAC's; 2: TD3's
-            clipped double-Q; see :class:`BoundedCritic`). pi_e's critic keeps one.
         explore: whether to add HACx's exploration head.
         explore_critic: its critic's output, ``"sigmoid"`` (HAC's bounded critic) or
             ``"linear"`` (see :class:`BoundedCritic`).
@@ -386,7 +335,6 @@ class Level(nn.Module):
         goal_projection: tuple[np.ndarray, np.ndarray] | None = None,
         action_projection: tuple[np.ndarray, np.ndarray] | None = None,
         action_range: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None,
-        critic_heads: int = 1,
     ) -> None:
         super().__init__()
         if horizon < 1:
@@ -416,8 +364,7 @@ class Level(nn.Module):
         )
         self.critic = TensorDictModule(
             BoundedCritic(obs_dim, goal_dim, adim, self.q_bound, hidden, input_scale=scale(S, G, A),
-                          goal_projection=goal_projection, action_projection=action_projection,
-                          heads=critic_heads),
+                          goal_projection=goal_projection, action_projection=action_projection),
             in_keys=["observation", "goal", "action"],
             out_keys=["state_action_value"],
         )

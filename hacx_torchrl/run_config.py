@@ -15,7 +15,7 @@ from typing import Any
 from hacx_torchrl import defaults as D
 from hacx_torchrl.hierarchy import PRESETS
 
-__all__ = ["ConfigError", "RunConfig"]
+__all__ = ["REMOVED", "ConfigError", "RunConfig"]
 
 _SEED_MAX = 2**32 - 1  # numpy's legacy RandomState (dm_control's task.random) takes seeds below 2**32
 FOUR_ROOMS_TASKS = ("diagonal", "random")  # hacx_envs.layouts.FOUR_ROOMS_TASKS (no env import here)
@@ -27,6 +27,25 @@ class ConfigError(ValueError):
     def __init__(self, field: str, message: str, *, label: str | None = None) -> None:
         self.field, self.message = field, message
         super().__init__(f"{label or '--' + field.replace('_', '-')} {message}")
+
+
+# Options removed because the project's own measurements showed no lasting benefit (docs/algorithm.md,
+# "Removed options"; the findings stay in docs/results.md): per field of an old config.json, the values
+# that leave the run unchanged (dropped on load) and the git tag whose code still runs the others.
+REMOVED_TAG = "deviations-2026-12"
+REMOVED: dict[str, tuple[tuple, str]] = {
+    "test_shrink": (("off",), "test-shrink-2026-12"),
+    "action_l2": ((None, 0.0), REMOVED_TAG),
+    "critic_heads": ((1,), REMOVED_TAG),
+    "actor_search": ((0,), REMOVED_TAG),
+    "policy_search": ((0,), REMOVED_TAG),
+    "search_target": (("actor",), REMOVED_TAG),
+    "explore_new_share": ((0.0,), REMOVED_TAG),
+    "route_lookahead": ((0.0,), REMOVED_TAG),
+    "route_sight": (("off",), REMOVED_TAG),
+    "return_sight": (("off",), REMOVED_TAG),
+    "goal_return_share": ((1.0,), REMOVED_TAG),
+}
 
 
 def _field(default: Any, help: str, **meta) -> Any:
@@ -83,9 +102,6 @@ class RunConfig:
         None, f"episodes collected before learning starts (default: ant {D.WALKER_DEFAULTS['ant']['pretrain']}, "
               f"HAC 2019; point HAC's {D.PRETRAIN_EPISODES}, reacher {D.DOMAIN_DEFAULTS['reacher']['pretrain']}). "
               "HAC's final ant settings: --noise 0.2 --random-action-prob 0.3 --pretrain 30", low=0)
-    action_l2: float | None = _field(
-        None, f"weight of HER's action penalty on level 0's actor, mean(normalised action ** 2) in its loss "
-              f"(default: {D.ACTION_L2}, HAC's: none; it delays the actor's saturation, measured not to undo it)", low=0.0)
     preact_l2: float | None = _field(
         None, f"weight of a penalty on every level's actor tanh argument z, mean(z ** 2) in its loss (default: "
               f"ant {D.ANT_PREACT_L2}; point {D.PREACT_L2}, HAC's: none; its gradient grows as the tanh saturates)",
@@ -119,9 +135,6 @@ class RunConfig:
     explore_reward: str = _field(D.EXPLORE_REWARD, "HACx/rnd: when pi_e's RND reward is judged: current (at "
                                  "every sample, by the current predictor) or stored (once, when the row is stored, "
                                  "by its phase's predictor; HAC's code stores rewards)", choices=D.EXPLORE_REWARDS)
-    explore_new_share: float = _field(D.EXPLORE_NEW_SHARE, "HACx/rnd: share of each of pi_e's batches drawn from its "
-                                      "rows that pay it (a new state reached, by --explore-reward's rule); the rest "
-                                      "uniform (0: all uniform, HAC's sampling)", low=0.0, high=1.0)
     input_scale: str = _field(D.INPUT_SCALE, "the networks' inputs: raw (HAC's) or bounds (positions and other "
                               "bounded coordinates divided by max(|low|, |high|, 1) of their goal space; measured on "
                               "the 450 m open field: the top level's critic stays off its floor, level 0's saturates "
@@ -138,17 +151,6 @@ class RunConfig:
     penalty_goals: str = _field(D.PENALTY_GOAL, "the goals of a subgoal-test penalty row: goal (HAC's: the level's "
                                 "goal) or also-subgoal (also a row whose goal is the missed subgoal itself)",
                                 choices=D.PENALTY_GOALS)
-    critic_heads: int = _field(D.CRITIC_HEADS, "heads of every level's critic, valued by their minimum (1: HAC's; "
-                               "2: TD3's clipped double-Q); pi_e's critic keeps one", low=1, high=8)
-    actor_search: int = _field(D.ACTOR_SEARCH, "candidate subgoals per row, drawn in the top level's box and rated by "
-                               "its critic, that pull its actor towards the best one where it beats the actor's own "
-                               "(0: HAC's DDPG actor alone); not pi_e's", low=0, high=1024)
-    policy_search: int = _field(D.POLICY_SEARCH, "fixed candidate subgoals in the top level's box: its pi_g acts by its "
-                                "critic's best of them and its actor's own (0: HAC's actor); not pi_e's",
-                                low=0, high=4096)
-    search_target: str = _field(D.SEARCH_TARGET, "with --policy-search, what the top level's TD target bootstraps "
-                                "from: actor (DDPG's) or search (the same search at the next state)",
-                                choices=D.SEARCH_TARGETS)
     explore_return: float = _field(D.EXPLORE_RETURN, "HACx: pi_e's episodes first return to a visited cell drawn "
                                    "with Go-Explore's weight 1/sqrt(1 + visits), the top level's subgoals this many m "
                                    "of path ahead over the visited cells' graph; pi_e acts from where the return ends "
@@ -158,26 +160,14 @@ class RunConfig:
     return_shrink: str = _field("on" if D.RETURN_SHRINK else "off", "with --explore-return, halve the return's "
                                 "lookahead after an attempt that gains no cell (down to one cell; off: always the "
                                 "full lookahead)", choices=("off", "on"))
-    return_sight: str = _field("on" if D.RETURN_SIGHT else "off", "with --explore-return, stop each of the return's "
-                               "subgoals at the last cell of route in straight sight over visited cells (off: the "
-                               "lookahead's cell wherever it lies)", choices=("off", "on"))
     goal_return: str = _field("on" if D.GOAL_RETURN else "off", "with --explore-return, pi_g's training episodes "
                               "first route the same way to the end goal's cell once one was visited (off: the "
                               "paper's pi_g)", choices=("off", "on"))
-    goal_return_share: float = _field(D.GOAL_RETURN_SHARE, "with --goal-return on, the share of pi_g's training "
-                                      "episodes that route to the visited goal (the others: the paper's pi_g)",
-                                      low=0.0, high=1.0)
     route_imitation: float = _field(D.ROUTE_IMITATION, "with --goal-return on, the weight of pi_g's top actor "
                                     "imitating the goal returns' subgoals (squared distance in m, added to its DDPG "
                                     "loss; 0: off, the paper's actor)", low=0.0)
     route_rows: str = _field(D.ROUTE_ROWS, "with --route-imitation, the proposals it imitates: all, or only those "
                              "whose attempt reached its subgoal (reached)", choices=D.ROUTE_ROWS_CHOICES)
-    route_lookahead: float = _field(D.ROUTE_LOOKAHEAD, "with --route-imitation, the subgoal it imitates at each "
-                                    "proposal of a goal return: the route's, this many m ahead (0: the one the return "
-                                    "proposed, --explore-return m ahead)", low=0.0)
-    route_sight: str = _field("on" if D.ROUTE_SIGHT else "off", "with --route-imitation, the subgoal it imitates "
-                              "stops at the last cell of that much route in straight sight over visited cells (the "
-                              "return's own proposal unchanged; off: wherever it lies)", choices=("off", "on"))
     collect: str = _field(D.COLLECT, "serial (HAC's: collect an episode, then learn from it) or ahead (the next "
                           "episode is collected in a second process while this one's updates run, with the actors "
                           "from before them: a one-episode policy lag, for a second core)", choices=D.COLLECTS)
@@ -219,23 +209,15 @@ class RunConfig:
                                                 f"{self.method} with {levels} level(s)")
         if not self.explore_return:
             defaults = {f.name: f.default for f in dataclasses.fields(self)}
-            for name in ("return_patience", "return_shrink", "return_sight"):
+            for name in ("return_patience", "return_shrink"):
                 if getattr(self, name) != defaults[name]:
                     raise ConfigError(name, "applies with --explore-return > 0 only")
         if self.goal_return == "on" and not self.explore_return:
             raise ConfigError("goal_return", "on needs --explore-return > 0 (the graph of visited cells it routes over)")
-        if self.goal_return_share != D.GOAL_RETURN_SHARE and self.goal_return != "on":
-            raise ConfigError("goal_return_share", "applies with --goal-return on only")
-        if self.goal_return_share == 0:
-            raise ConfigError("goal_return_share", "must be > 0 (0: --goal-return off)")
         if self.route_imitation and self.goal_return != "on":
             raise ConfigError("route_imitation", "> 0 needs --goal-return on (the routes it imitates)")
         if self.route_rows != D.ROUTE_ROWS and not self.route_imitation:
             raise ConfigError("route_rows", f"{self.route_rows} needs --route-imitation > 0")
-        if self.route_lookahead and not self.route_imitation:
-            raise ConfigError("route_lookahead", "> 0 needs --route-imitation > 0 (the rows it labels)")
-        if self.route_sight == "on" and not self.route_imitation:
-            raise ConfigError("route_sight", "on needs --route-imitation > 0 (the rows it labels)")
         if self.explore_return and self.collect != "serial":
             raise ConfigError("explore_return", f"needs --collect serial (the graph of visited cells lives in the "
                                                 f"collector), got --collect {self.collect}")
@@ -309,15 +291,17 @@ class RunConfig:
         Those are ``None`` (the preset's or the domain's default) for the exploration flags,
         ``subgoal_velocity`` and ``rooms`` (four_rooms was the paper's diagonal task),
         ``"current"`` for ``explore_reward`` (the only rule before the field), and the field's
-        default otherwise. Unknown fields (a newer version's) are refused.
+        default otherwise. A removed option (:data:`REMOVED`) at a value that leaves the run
+        unchanged is dropped; at any other value the file is refused in one line naming the git
+        tag that still runs it. Unknown fields (a newer version's) are refused.
         """
         if not isinstance(data, dict):
             raise ConfigError("config", f"must be a JSON object, got {type(data).__name__}", label="config")
+        data = {k: v for k, v in data.items() if not _removed_at_neutral(k, v)}
         names = {f.name for f in dataclasses.fields(cls)}
         unknown = sorted(set(data) - names)
         if unknown:
             raise ConfigError("config", f"has fields this version does not know: {unknown}", label="config")
-        data = dict(data)
         data.setdefault("explore_reward", "current")  # whatever the default becomes
         for name in ("noise", "subgoal_range"):
             if isinstance(data.get(name), list):
@@ -340,6 +324,17 @@ class RunConfig:
             raise ConfigError(e.field, f"{e}", label=f"{path}:") from None
         except TypeError as e:
             raise ConfigError("config", f"is not a run config ({e})", label=f"{path}:") from None
+
+
+def _removed_at_neutral(name: str, value: Any) -> bool:
+    """Whether ``name`` is a removed option at a neutral value (False: not a removed option); else raise."""
+    if name not in REMOVED:
+        return False
+    neutral, tag = REMOVED[name]
+    if isinstance(value, bool) or value not in neutral:
+        raise ConfigError(name, f"{value if isinstance(value, str) else json.dumps(value)} was removed (measured not to "
+                                f"help, docs/algorithm.md \"Removed options\"); git checkout {tag} runs it")
+    return True
 
 
 def _fmt(x: float) -> str:

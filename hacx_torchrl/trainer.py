@@ -28,7 +28,6 @@ from hacx_torchrl.goal_env import GoalEnv
 from hacx_torchrl.hierarchy import Hierarchy, _is_int, _is_real
 from hacx_torchrl.learner_process import LearnerProcess
 from hacx_torchrl.loss import HACLoss
-from hacx_torchrl.policy_search import search_action
 from hacx_torchrl.replay import make_replay_buffer, make_replay_buffers
 from hacx_torchrl.rnd import RNDCurriculum
 from hacx_torchrl.transition import TransitionType
@@ -47,17 +46,10 @@ class TrainerConfig:
         updates: gradient updates per level after each training episode (HAC: 40).
         batch_size: transitions per update, ``min(buffer size, batch_size)`` (HAC: 1024).
         lr: Adam learning rate of actors and critics (HAC: 1e-3).
-        action_l2: weight of HER's action penalty on level 0's actor (primitive actions),
-            ``action_l2 * mean(((a - centre) / half_range) ** 2)`` added to its loss
-            (:class:`~hacx_torchrl.HACLoss`); HAC: 0 (none), HER's code: 1.0.
         preact_l2: weight of the tanh-argument penalty ``mean(z ** 2)`` on every level's actor
             (:class:`~hacx_torchrl.HACLoss`'s ``preact_l2``; not pi_e's); HAC: 0 (none).
         target_margin: every level's clipped TD targets lie in ``[-(1 - m) H, 0]``
             (:class:`~hacx_torchrl.HACLoss`'s ``target_margin``; not pi_e's); HAC: 0.
-        actor_search: candidate subgoals per row pulling the top level's pi_g actor (not pi_e's)
-            towards its critic's best (:class:`~hacx_torchrl.HACLoss`'s ``actor_search``); HAC: 0
-            (none). The top level only: its box is the widest, and n candidates cost n critic
-            forwards per row (docs/algorithm.md).
         route_imitation: with ``HierarchyConfig.goal_return``, the weight ``w`` of a behaviour-cloning
             term added to the top level's pi_g actor loss (not pi_e's):
             ``w * mean(|pi_g(s, g) - a|^2)`` (squared distance in the subgoal space's units) over
@@ -84,15 +76,11 @@ class TrainerConfig:
             top down while this process runs the RND and pi_e's then the levels from the bottom
             up, on networks and optimizer state in shared memory: the same updates on the same
             batches, without threads' GIL. Levels whose update draws random numbers (CHAC's
-            curiosity, ``actor_search``, ``policy_search``) stay here. Not with ``learn_threads > 1``.
+            curiosity) stay here. Not with ``learn_threads > 1``.
         explore_reward: when pi_e's RND reward is judged (``D.EXPLORE_REWARDS``): ``"current"``
             recomputes it at every sample with the current predictor; ``"stored"`` judges each
             row once when it is stored, with its phase's predictor, and keeps it (HAC's code
             stores rewards with the transition).
-        explore_new_share: share of each of pi_e's batches drawn uniformly from its rows that
-            pay it (hindsight actions whose next state is new under ``explore_reward``'s rule,
-            judged after this episode's RND update), the rest uniform from all its rows; 0
-            (the default): all uniform, HAC's sampling. Without such rows the batch is uniform.
         collect: how training episodes are collected (``D.COLLECTS``): ``"serial"`` (HAC's:
             collect, then learn) or ``"ahead"``: the next episode runs in a
             :class:`~hacx_torchrl.collector_process.CollectorProcess` while this one's updates
@@ -114,10 +102,8 @@ class TrainerConfig:
     updates: int = D.UPDATES
     batch_size: int = D.BATCH_SIZE
     lr: float = D.LR
-    action_l2: float = D.ACTION_L2
     preact_l2: float = D.PREACT_L2
     target_margin: float = D.TARGET_MARGIN
-    actor_search: int = D.ACTOR_SEARCH
     route_imitation: float = D.ROUTE_IMITATION
     route_rows: str = D.ROUTE_ROWS
     min_buffer: int = D.MIN_BUFFER
@@ -131,7 +117,6 @@ class TrainerConfig:
     learn_threads: int = 1  # 2 threads measured slower on 2 quiet cores (docs/benchmarks.md)
     learn_processes: int = 1  # off by default: a second process pays only on a free core (docs/benchmarks.md)
     explore_reward: str = D.EXPLORE_REWARD
-    explore_new_share: float = D.EXPLORE_NEW_SHARE
     collect: str = D.COLLECT
     map_resolution: float = D.MAP_RESOLUTION
     progress: bool = True
@@ -144,7 +129,7 @@ class TrainerConfig:
         def bad(name, allowed):
             raise ValueError(f"TrainerConfig.{name} must be {allowed}, got {getattr(self, name)!r}")
 
-        for name in ("episodes", "pretrain_episodes", "updates", "min_buffer", "checkpoint_every", "seed", "actor_search"):
+        for name in ("episodes", "pretrain_episodes", "updates", "min_buffer", "checkpoint_every", "seed"):
             if not _is_int(getattr(self, name)) or getattr(self, name) < 0:
                 bad(name, "an int >= 0")
         for name in ("batch_size", "eval_every", "test_episodes", "episodes_to_store", "max_buffer_size", "learn_threads",
@@ -157,14 +142,12 @@ class TrainerConfig:
             v = getattr(self, name)
             if not _is_real(v) or not math.isfinite(v) or v <= 0:
                 bad(name, "a finite number > 0")
-        for name in ("action_l2", "preact_l2", "route_imitation"):
+        for name in ("preact_l2", "route_imitation"):
             v = getattr(self, name)
             if not _is_real(v) or not math.isfinite(v) or v < 0:
                 bad(name, "a finite number >= 0")
         if not _is_real(self.target_margin) or not 0 <= self.target_margin <= 0.5:
             bad("target_margin", "a number in [0, 0.5]")
-        if not _is_real(self.explore_new_share) or not 0 <= self.explore_new_share <= 1:
-            bad("explore_new_share", "a number in [0, 1]")
         if self.explore_reward not in D.EXPLORE_REWARDS:
             bad("explore_reward", " or ".join(map(repr, D.EXPLORE_REWARDS)))
         if self.collect not in D.COLLECTS:
@@ -224,13 +207,9 @@ class _Learner:
     """
 
     def __init__(self, actor, critic, *, q_bound: float, gamma: float, lr: float, clip_target: bool,
-                 action_l2: float = 0.0, action_bounds: tuple | None = None, preact_l2: float = 0.0,
-                 target_margin: float = 0.0, actor_search: int = 0, policy_search: int = 0,
-                 imitation: float = 0.0) -> None:
+                 preact_l2: float = 0.0, target_margin: float = 0.0, imitation: float = 0.0) -> None:
         self.loss = HACLoss(actor, critic, q_bound=q_bound, gamma=gamma, clip_target=clip_target,
-                            action_l2=action_l2, action_bounds=action_bounds, preact_l2=preact_l2,
-                            target_margin=target_margin, actor_search=actor_search, policy_search=policy_search,
-                            imitation=imitation)
+                            preact_l2=preact_l2, target_margin=target_margin, imitation=imitation)
         self.actor_opt = FlatAdam(actor.parameters(), lr=lr)
         self.critic_opt = FlatAdam(critic.parameters(), lr=lr)
         self._actor, self._critic = actor.module, critic.module
@@ -274,26 +253,16 @@ class _Learner:
         inputs = [b[k] for k in self.actor_keys]
         with torch.no_grad():
             nxt = [b["next", k] for k in self.actor_keys]
-            if self.loss.policy_search:  # the level acts by its critic's search (HierarchyConfig.policy_search)
-                next_q = search_action(self._actor, self._critic, nxt, self.loss.search_points)[0].unsqueeze(-1)
-            else:
-                next_q = self._critic(*nxt, self._actor(*nxt))
+            next_q = self._critic(*nxt, self._actor(*nxt))
             target = (b["next", "reward"] + self._gamma * (~b["next", "no_bootstrap"]) * next_q).clamp(
                 self._low, self._high
             )
-        # each head on the same target, the heads' losses summed (HACLoss.loss_value); one head: HAC's
-        heads = self._critic.head_values(*[b[k] for k in self.critic_keys])
-        loss_value = distance_loss(heads, target.expand_as(heads), loss_function=self.loss.loss_function)
-        loss_value, pred = loss_value.sum(-1).mean(), heads.amin(-1)
+        pred = self._critic(*[b[k] for k in self.critic_keys])
+        loss_value = distance_loss(pred, target.expand_as(pred), loss_function=self.loss.loss_function).mean()
         self._step(self.critic_opt, self._critic_params, loss_value)
         z = self._actor.preactivation(*inputs)
         action = self._actor.squash(z, inputs[0])
-        if self.loss.actor_search:
-            loss_actor = self.loss.search_objective(self._actor, self._critic, inputs, action)
-        else:
-            loss_actor = -self._critic(*inputs, action).mean()
-        if self.loss.action_l2:
-            loss_actor = loss_actor + self.loss.action_l2 * self.loss.action_penalty(action)
+        loss_actor = -self._critic(*inputs, action).mean()
         if self.loss.preact_l2:
             loss_actor = loss_actor + self.loss.preact_l2 * self.loss.preact_penalty(z)
         if imitate is not None and self.imitation:
@@ -379,12 +348,7 @@ class Trainer:
         clip = not any(hc.curious)  # CHAC's code does not clip the target
         self.learners = [
             _Learner(lvl.actor, lvl.critic, q_bound=lvl.q_bound, gamma=hc.gamma, lr=config.lr, clip_target=clip,
-                     action_l2=config.action_l2 if i == 0 else 0.0,  # primitive actions only (HER's penalty)
-                     action_bounds=(lvl.action_low, lvl.action_high),
                      preact_l2=config.preact_l2, target_margin=config.target_margin,
-                     actor_search=config.actor_search if i == len(hierarchy.levels) - 1 > 0 else 0,  # a top that sets subgoals
-                     policy_search=hc.policy_search if i == len(hierarchy.levels) - 1 and hc.search_target == "search"
-                     else 0,  # the searching top level's target (HierarchyConfig.search_target)
                      imitation=config.route_imitation if i == len(hierarchy.levels) - 1 else 0.0)
             for i, lvl in enumerate(hierarchy.levels)
         ]
@@ -421,7 +385,7 @@ class Trainer:
         self._proc: LearnerProcess | None = None  # learn()'s second process (learn_processes=2), made at first use
         # the levels it may take: those whose update draws from torch's RNG stay here, in order (the same stream)
         self._movable = {f"level_{i}": learner for i, (learner, cur) in enumerate(zip(self.learners, self.curiosity))
-                         if cur is None and not learner.loss.actor_search and not learner.loss.policy_search}
+                         if cur is None}
         self.episode = 0  # training episodes done
         self.total_steps = 0
         self.wall_time = 0.0
@@ -597,16 +561,12 @@ class Trainer:
         top = f"level_{len(self.buffers) - 1}"
         if self.route_buffer is not None and len(self.route_buffer) and jobs and jobs[-1][0] == top:
             jobs[-1] = (*jobs[-1], self._draw(self.route_buffer))  # route_imitation's rows
-        # where the paying rows go in each batch, drawn here so that threads do not change the stream
-        pick_e = torch.rand(idx_e[1].shape, device=idx_e[1].device) if explore and cfg.explore_new_share else None
 
         def curriculum_then_explorer() -> dict[str, float]:
             out = self._end_rnd_episodes()
             if explore:
                 rb, idx = idx_e
                 judged = self._judge(rb)  # after the RND update: which rows reach "new" now
-                if pick_e is not None:
-                    idx = self._with_paying_rows(judged[:len(rb)], idx, pick_e)
                 rows = exploration_batch(_gather(rb, idx), self.rnd, new=judged[idx.reshape(-1)])
                 # share of sampled rows that reached a "new" state: pi_e's only positive signal
                 new = float((rows.get(("next", "reward")) == 0).float().mean())
@@ -695,21 +655,6 @@ class Trainer:
             ha = rows.get("transition_type") == int(TransitionType.HINDSIGHT_ACTION)
             self._new[1][slots] = (ha & (rows.get(("next", "reward")).reshape(-1) == 0)).to(self._new[1].device)
         return self._new[1]
-
-    def _with_paying_rows(self, judged: torch.Tensor, idx: torch.Tensor, pick: torch.Tensor) -> torch.Tensor:
-        """``idx`` with its first ``explore_new_share`` of each batch's columns replaced by rows that pay pi_e.
-
-        ``pick`` (uniform in [0, 1), the shape of ``idx``) chooses among those rows. The paying rows are the
-        hindsight actions whose reward under ``explore_reward``'s rule is 0 (a new state reached): ``judged``,
-        :meth:`_judge`'s mask over the buffer's rows.
-        """
-        paying = torch.nonzero(judged).reshape(-1).to(idx.device)
-        if not len(paying):
-            return idx
-        k = round(self.config.explore_new_share * idx.shape[1])
-        idx = idx.clone()
-        idx[:, :k] = paying[(pick[:, :k] * len(paying)).long().clamp_max(len(paying) - 1)]
-        return idx
 
     def _run_updates(self, name: str, learner: _Learner, cur: CuriosityReward | None, rows,
                      imitate=None) -> dict[str, float]:

@@ -94,7 +94,7 @@ if __name__ == "__main__":
                         "the next state's (what the TD target bootstraps from), against the targets; then stop")
     p.add_argument("--search", type=int, nargs="+", metavar="N",
                    help="per level above 0: the critic's best of N uniform candidates in the actor's box against the "
-                        "actor's own action, on replay rows (what --actor-search regresses on); then stop")
+                        "actor's own action, on replay rows; then stop")
     p.add_argument("--subgoal-q", type=float, nargs="+", default=None, metavar="R",
                    help="per level above 0: its critic over subgoals on a grid within R m of the state (one R for all, "
                         "or one per level above 0, e.g. the run's --subgoal-range), by distance in 1 m bins; for CHAC, "

@@ -39,15 +39,7 @@
 #   bash recipes/run_results.sh slow-spiral-h40-route-imitation  # ... and pi_g's top actor imitating those routes
 #   bash recipes/run_results.sh slow-spiral-h40-route-reached  # ... only the proposals the levels below reached
 #   bash recipes/run_results.sh slow-spiral-h40-route-w100  # ... with the imitation's weight at 100
-#   bash recipes/run_results.sh slow-spiral-h40-route-ahead5  # ... imitating the routes' subgoals 5 m ahead
-#   bash recipes/run_results.sh slow-spiral-h40-return-sight  # ... the returns' subgoals kept in straight sight
-#   bash recipes/run_results.sh slow-spiral-h40-route-sight  # ... only the imitated ones kept in sight
-#   bash recipes/run_results.sh slow-spiral-h40-route-share  # ... half of pi_g's episodes without the goal return
-#   bash recipes/run_results.sh slow-spiral-h40-twin  # slow-spiral-h40-current with --critic-heads 2 (TD3's min of two critics)
-#   bash recipes/run_results.sh slow-spiral-h40-twin-search  # slow-spiral-h40-twin with --actor-search 32
-#   bash recipes/run_results.sh slow-spiral-h40-twin-policy-search  # slow-spiral-h40-twin, the top acting by --policy-search 256
 #   SEEDS="3 4" bash recipes/run_results.sh ant3-sat-hacx  # ant four rooms, 3 levels, --preact-l2 and --target-margin
-#   bash recipes/run_results.sh slow-spiral-h40-new-share  # ... and a tenth of pi_e's batches from rows that pay it
 #   bash recipes/run_results.sh slow-open-h40-current  # HAC at the spiral's base flags on the open field
 #   bash recipes/run_results.sh slow-open-route-w100   # the spiral's HACx (W = 100, reached rows) there
 #   bash recipes/run_results.sh slow-open-range-top40  # slow-open-range with the top level's box at 40 m
@@ -111,14 +103,6 @@ case "$case_" in
   slow-spiral-h40-route-imitation) args=(--grids slow_point_spiral_maze_h40_current_explore_return_10_goal_return_imitation) ;;  # + --route-imitation 1
   slow-spiral-h40-route-reached) args=(--grids slow_point_spiral_maze_h40_current_explore_return_10_goal_return_imitation_reached) ;;  # + --route-rows reached
   slow-spiral-h40-route-w100) args=(--grids slow_point_spiral_maze_h40_current_explore_return_10_goal_return_imitation_reached_w100) ;;  # ... at W = 100
-  slow-spiral-h40-route-ahead5) args=(--grids slow_point_spiral_maze_h40_current_explore_return_10_goal_return_imitation_reached_w100_ahead5) ;;  # ... 5 m ahead
-  slow-spiral-h40-return-sight) args=(--grids slow_point_spiral_maze_h40_current_explore_return_10_goal_return_imitation_reached_w100_sight) ;;  # ... in sight
-  slow-spiral-h40-route-sight) args=(--grids slow_point_spiral_maze_h40_current_explore_return_10_goal_return_imitation_reached_w100_route_sight) ;;  # ... rows in sight
-  slow-spiral-h40-route-share) args=(--grids slow_point_spiral_maze_h40_current_explore_return_10_goal_return_imitation_reached_w100_share50) ;;  # ... half routed
-  slow-spiral-h40-twin) args=(--grids slow_point_spiral_maze_h40_current_twin_critics) ;;  # + --critic-heads 2
-  slow-spiral-h40-twin-search) args=(--grids slow_point_spiral_maze_h40_current_twin_critics_actor_search) ;;  # + --actor-search 32
-  slow-spiral-h40-twin-policy-search) args=(--grids slow_point_spiral_maze_h40_current_twin_critics_policy_search) ;;  # + --policy-search 256
-  slow-spiral-h40-new-share) args=(--grids slow_point_spiral_maze_relative_levels_scale_subgoal_range_penalty_subgoal_h40_current_new_share) ;;
   slow-open-stored) args=(--grids slow_point_open_field_explore_stored) ;;  # defaults, stored pi_e reward
   slow-open-relative-upper-stored) args=(--grids slow_point_open_field_relative_upper_scale_explore_stored) ;;  # ... or stored reward
   slow-spiral|slow-open) args=(--grids "slow_point_$([ "$case_" = slow-spiral ] && echo spiral_maze || echo open_field)") ;;
@@ -130,7 +114,7 @@ case "$case_" in
   reacher3-2019-hac|reacher3-2019-hacx) args=(--grids ant_reacher_3_levels_hac2019 --methods "${case_#reacher3-2019-}") ;;
   reacher3-2019-ahead-hac) args=(--grids ant_reacher_3_levels_hac2019_collect_ahead) ;;  # + --collect ahead (issue 12)
   random3-hac|random3-hacx) args=(--grids ant_four_rooms_random_3_levels --methods "${case_#random3-}") ;;  # HAC's random rooms
-  *) echo "usage: $0 {all|point|ant-hac|ant-hacx|ant4-hac|ant4-hacx|slow-spiral3|slow-spiral3-u50|slow-spiral4|slow-spiral4-u50|slow-spiral4-upd200|slow-spiral|slow-spiral-linear|slow-spiral-norandom|slow-open|slow-open-bounds|slow-open-relative|slow-open-relative-state|slow-open-relative-upper|slow-open-relative-upper-linear|slow-open-relative-upper-stored|slow-open-stored|slow-open-relative-levels-stored|slow-open-relative-levels-stored-noise|slow-open-range|slow-open-range-chac|slow-open-range-rnd|slow-open-range-top40|slow-open-h40-current|slow-open-route-w100|slow-spiral-range|slow-spiral-range-top20|slow-spiral-range-penalty|slow-spiral-range-penalty-h40|slow-spiral-h40-current|slow-spiral-h40-chac|slow-spiral-h40-rnd|slow-spiral-h40-return|slow-spiral-h40-return10|slow-spiral-h40-goal-return|slow-spiral-h40-route-imitation|slow-spiral-h40-route-reached|slow-spiral-h40-route-w100|slow-spiral-h40-route-ahead5|slow-spiral-h40-return-sight|slow-spiral-h40-route-sight|slow-spiral-h40-route-share|slow-spiral-h40-new-share|slow-spiral-h40-twin|slow-spiral-h40-twin-search|slow-spiral-h40-twin-policy-search|slow-spiral-range-top10-h50|ant-spiral|ant2-hac|ant2-hacx|ant3-hac|ant3-hacx|ant3-sat-hac|ant3-sat-hacx|ant3-2019-hac|ant3-2019-hacx|reacher3-2019-hac|reacher3-2019-hacx|reacher3-2019-ahead-hac|random3-hac|random3-hacx} [sweep flags]" >&2
+  *) echo "usage: $0 {all|point|ant-hac|ant-hacx|ant4-hac|ant4-hacx|slow-spiral3|slow-spiral3-u50|slow-spiral4|slow-spiral4-u50|slow-spiral4-upd200|slow-spiral|slow-spiral-linear|slow-spiral-norandom|slow-open|slow-open-bounds|slow-open-relative|slow-open-relative-state|slow-open-relative-upper|slow-open-relative-upper-linear|slow-open-relative-upper-stored|slow-open-stored|slow-open-relative-levels-stored|slow-open-relative-levels-stored-noise|slow-open-range|slow-open-range-chac|slow-open-range-rnd|slow-open-range-top40|slow-open-h40-current|slow-open-route-w100|slow-spiral-range|slow-spiral-range-top20|slow-spiral-range-penalty|slow-spiral-range-penalty-h40|slow-spiral-h40-current|slow-spiral-h40-chac|slow-spiral-h40-rnd|slow-spiral-h40-return|slow-spiral-h40-return10|slow-spiral-h40-goal-return|slow-spiral-h40-route-imitation|slow-spiral-h40-route-reached|slow-spiral-h40-route-w100|slow-spiral-range-top10-h50|ant-spiral|ant2-hac|ant2-hacx|ant3-hac|ant3-hacx|ant3-sat-hac|ant3-sat-hacx|ant3-2019-hac|ant3-2019-hacx|reacher3-2019-hac|reacher3-2019-hacx|reacher3-2019-ahead-hac|random3-hac|random3-hacx} [sweep flags]" >&2
      exit 2 ;;
 esac
 [ "$case_" != point ] && [ -n "${SEEDS:-}" ] && args+=(--seeds $SEEDS)

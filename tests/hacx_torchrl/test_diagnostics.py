@@ -389,15 +389,6 @@ def test_corridor_subgoals_measures_progress_along_the_spiral(monkeypatch):
     monkeypatch.setattr(boxed.levels[1].critic.module, "forward", lambda s, g, a: -(a - g).norm(dim=-1, keepdim=True))
     [row] = corridor_subgoals(boxed, 1, layout, [30.0], step=15.0)
     assert 0.0 < row["best_progress"] <= 2.0 and row["q_best"] < -20.0
-    # a top level acting by its critic's search (policy_search): "greedy" is the search's subgoal,
-    # here the Halton point nearest the goal, where the actor alone stays at the state
-    searching = Hierarchy(preset("hac", levels=2, horizon=5, policy_search=256), env.hierarchy_spec)
-    for lvl in (searching.levels[1], top):
-        monkeypatch.setattr(lvl.actor.module, "forward", lambda s, g: s[:, :2].clone())
-        monkeypatch.setattr(lvl.critic.module, "forward", lambda s, g, a: -(a - g).norm(dim=-1, keepdim=True))
-    [own] = corridor_subgoals(agent, 1, layout, [30.0], step=15.0)
-    [row] = corridor_subgoals(searching, 1, layout, [30.0], step=15.0)
-    assert row["q_greedy"] > -3.0 and row["q_greedy"] > own["q_greedy"] + 1.0
     with pytest.raises(ValueError, match="level >= 1"):
         corridor_subgoals(agent, 0, layout, [3.0])
     assert np.isnan(corridor_subgoals(agent, 1, layout, [1e4])[0]["progress"])  # no state that far from the end

@@ -68,30 +68,6 @@ def test_shrink_halves_the_lookahead_after_an_attempt_without_a_cell_gained():
     assert [fixed.subgoal(U[0], t).tolist() for t in (0, 10)] == [[2.5, 2.5]] * 2
 
 
-def test_sight_stops_each_subgoal_at_the_last_route_cell_seen_straight_over_visited_cells():
-    f = FrontierReturn(cell=1.0, lookahead=4.0, patience=100, sight=True)
-    f.record(U, U)
-    assert f.in_sight(0, 2) and f.in_sight(2, 4)  # up the left column; across the top
-    assert not f.in_sight(0, 3)  # (0.5, 0.5) -> (1.5, 2.5) crosses (1, 1), never visited
-    assert not f.in_sight(0, 6)  # straight across the U's unvisited middle
-    f.plan(U[0], np.random.default_rng(0), target=6)
-    assert f.subgoal(U[0], 0).tolist() == [0.5, 2.5]  # the U's corner, not 4 cells on at (2.5, 2.5)
-    # from the corner (0, 2): (2, 2) is seen along the top; (2, 1) is not ((1.75, 1.875) lies in (1, 1))
-    assert f.subgoal(U[2], 10).tolist() == [2.5, 2.5]
-    assert f.ahead(U[4], 4.0).tolist() == [2.5, 0.5]  # down the right column: the target itself
-    assert f.ahead(U[2], 4.0, sight=False).tolist() == [2.5, 0.5]  # sight is the caller's choice there
-    blind = FrontierReturn(cell=1.0, lookahead=4.0, patience=100)
-    blind.record(U, U)
-    blind.plan(U[0], np.random.default_rng(0), target=6)
-    assert blind.subgoal(U[0], 0).tolist() == [2.5, 2.5] and blind.subgoal(U[2], 10).tolist() == [2.5, 0.5]
-    line = np.stack([np.arange(8) + 0.5, np.full(8, 0.5)], axis=1)  # a straight corridor: sight changes nothing
-    straight = FrontierReturn(cell=1.0, lookahead=4.0, patience=100, sight=True)
-    straight.record(line, line)
-    straight.plan(line[0], np.random.default_rng(0), target=7, final=np.array([7.9, 0.1]))
-    assert straight.subgoal(line[0], 0).tolist() == [4.5, 0.5]
-    assert straight.subgoal(line[4], 10).tolist() == [7.9, 0.1] and straight.final_stretch  # the final, in sight
-
-
 def test_a_final_subgoal_replaces_the_targets_own_and_the_return_goes_on_there():
     f = FrontierReturn(cell=1.0, lookahead=2.0, patience=100)
     f.record(U, U)
@@ -102,17 +78,6 @@ def test_a_final_subgoal_replaces_the_targets_own_and_the_return_goes_on_there()
     assert f.subgoal(U[6], 121) is None  # until patience
     f.plan(U[0], np.random.default_rng(0), target=6)
     assert not f.final_stretch and f.subgoal(U[6], 0) is None  # without a final: over in the target's cell
-
-
-def test_ahead_reads_the_route_at_another_lookahead_without_moving_it_on():
-    f = FrontierReturn(cell=1.0, lookahead=2.0, patience=100)
-    f.record(U, U)
-    assert f.ahead(U[0], 4.0) is None  # no route yet
-    f.plan(U[0], np.random.default_rng(0), target=6, final=np.array([2.7, 0.2]))
-    assert f.ahead(U[0], 4.0).tolist() == [2.5, 2.5] and f.ahead(U[0], 1.0).tolist() == [0.5, 1.5]
-    assert f.ahead(U[3], 3.0).tolist() == [2.7, 0.2]  # the target 3 cells on: the final subgoal
-    assert f.subgoal(U[0], 0).tolist() == [0.5, 2.5] and not f.final_stretch  # the return's own 2 m, unmoved
-    assert f.remaining == 6.0
 
 
 def test_targets_are_drawn_by_count_weight_among_the_cells_reachable_from_the_start():
@@ -231,15 +196,12 @@ ROUND = np.array([[-3.5, y] for y in (2.5, 1.5, 0.5)] + [[x, -0.5] for x in np.a
 
 
 def _walled_collector(goal_return: bool, route_to: int = len(ROUND), random_action_prob: float = 0.0, calls=None,
-                      horizon=(40, 12), route_lookahead: float = 0.0, route_sight: bool = False,
-                      goal_return_share: float = 1.0):
+                      horizon=(40, 12)):
     """pi_g's scripted top level proposes the end goal itself (into the wall); the graph holds
     ``ROUND[:route_to]``; ``calls`` collects the states level 0's actor is called in."""
     env = GoalEnv(hacx_envs.make_task("point", WALLED, random=0, speed=0.2, max_actions=600))
     agent = Hierarchy(preset("hacx", levels=2, horizon=list(horizon), tau=0.0, explore_return=2.0, goal_return=goal_return,
-                             noise=0.0, random_action_prob=random_action_prob, subgoal_test_prob=0.0,
-                             route_lookahead=route_lookahead, route_sight=route_sight,
-                             goal_return_share=goal_return_share),
+                             noise=0.0, random_action_prob=random_action_prob, subgoal_test_prob=0.0),
                       env.hierarchy_spec)
     calls = [] if calls is None else calls
 
@@ -268,46 +230,6 @@ def test_goal_return_routes_pi_gs_training_episodes_round_the_wall_to_the_visite
     assert np.isnan(float(half["return_distance"][0])) and not bool(half["success"][0])
 
 
-def test_goal_return_share_routes_that_share_of_pi_gs_episodes_and_one_draws_nothing():
-    def routed(share, n=12):
-        col = _walled_collector(goal_return=True, goal_return_share=share)
-        col.set_seed(3)
-        eps = [col.rollout()["episodes"] for _ in range(n)]
-        return [not np.isnan(float(e["return_distance"][0])) for e in eps], [float(e["closest_distance"][0]) for e in eps]
-
-    every, closest = routed(1.0)
-    assert all(every)
-    half, _ = routed(0.5)
-    assert 2 <= sum(half) <= 10, half  # 12 draws at 0.5: outside [2, 10] with probability 0.6 %
-    assert closest == routed(1.0)[1]  # the same seed, the same episodes
-
-    # share 1 draws no random number (the committed runs reproduce); any share < 1 draws one per pi_g
-    # episode. The scripted episode acts the same whatever the draws (no noise), so only the count differs.
-    def draws(share):
-        col = _walled_collector(goal_return=True, goal_return_share=share)
-        col.set_seed(3)
-        rng, n = col._rng, [0]
-
-        class Counting:  # forwards to the collector's generator, counting random() calls
-            def random(self, *a, **k):
-                n[0] += 1
-                return rng.random(*a, **k)
-
-            def __getattr__(self, name):
-                return getattr(rng, name)
-
-        col._rng = Counting()
-        ep = col.rollout()["episodes"]
-        assert not np.isnan(float(ep["return_distance"][0]))  # routed either way
-        return n[0]
-
-    assert draws(1 - 1e-12) == draws(1.0) + 1
-    with pytest.raises(ValueError, match="goal_return_share must be a number in \\(0, 1\\], < 1 only with goal_return"):
-        preset("hacx", levels=2, explore_return=2.0, goal_return_share=0.5)
-    with pytest.raises(ValueError, match="goal_return_share must be a number in"):
-        preset("hacx", levels=2, explore_return=2.0, goal_return=True, goal_return_share=0.0)
-
-
 def test_the_levels_below_follow_a_goal_return_greedily_then_explore_on_its_last_stretch():
     calls = []
     col = _walled_collector(goal_return=True, random_action_prob=1.0, calls=calls)
@@ -322,9 +244,8 @@ def test_the_levels_below_follow_a_goal_return_greedily_then_explore_on_its_last
 def test_goal_return_needs_the_explore_returns_graph():
     with pytest.raises(ValueError, match="goal_return must be a bool, True only with explore_return > 0"):
         preset("hacx", levels=2, goal_return=True)
-    for name in ("return_shrink", "return_sight"):
-        with pytest.raises(ValueError, match=f"{name} must be a bool, True only with explore_return > 0"):
-            preset("hacx", levels=2, **{name: True})
+    with pytest.raises(ValueError, match="return_shrink must be a bool, True only with explore_return > 0"):
+        preset("hacx", levels=2, return_shrink=True)
 
 
 def test_a_goal_returns_proposals_are_the_batchs_route_rows():
@@ -370,51 +291,6 @@ def test_a_route_rows_reached_says_whether_the_levels_below_reached_its_subgoal(
     assert route["reached"].dtype == torch.bool and route["reached"].tolist() == ends
     assert True in ends and False in ends  # both kinds occur
     assert all(_walled_collector(goal_return=True).rollout()["route"]["reached"].tolist())  # 40 actions: every hop
-
-
-def test_route_rows_hold_the_routes_subgoal_route_lookahead_m_ahead():
-    col = _walled_collector(goal_return=True, route_lookahead=4.0)  # the return itself proposes 2 m ahead
-    proposed = []
-    orig = col._act
-
-    def act(i, state, goal, test):
-        action, tested = orig(i, state, goal, test)
-        if i == 1 and col._returning:
-            proposed.append(action.copy())
-        return action, tested
-
-    col._act = act
-    route = col.rollout()["route"]
-    end = col._end_goal[:2]
-    goal_index = int(np.argmin(np.linalg.norm(ROUND - (np.floor(end) + 0.5), axis=1)))
-    assert np.allclose(ROUND[goal_index], np.floor(end) + 0.5)  # the goal's cell is on the route
-    for obs, label, own in zip(route["observation"].numpy(), route["action"].numpy(), proposed):
-        j = int(np.argmin(np.linalg.norm(ROUND - obs[:2], axis=1)))  # the row's cell (or the nearest visited one)
-        want = end if j + 4 >= goal_index else ROUND[j + 4]  # 4 cells of route on, or the end goal itself
-        np.testing.assert_allclose(label[:2], want, atol=1e-5)
-    assert len(proposed) == route.shape[0] > 3
-    assert any(not np.allclose(a, b) for a, b in zip(route["action"].numpy(), proposed))  # not the proposals
-    with pytest.raises(ValueError, match="route_lookahead must be a finite number >= 0, > 0 only with goal_return"):
-        preset("hacx", levels=2, explore_return=2.0, route_lookahead=4.0)
-
-
-def test_route_sight_keeps_the_route_rows_subgoals_in_straight_sight_and_the_proposals_as_they_were():
-    rows = {}
-    for sight in (False, True):
-        col = _walled_collector(goal_return=True, route_lookahead=4.0, route_sight=sight)
-        route = col.rollout()["route"]
-        rows[sight] = (np.floor(route["observation"].numpy()[:, :2]), route["action"].numpy()[:, :2])
-    cells, blind = rows[False]
-    assert np.array_equal(cells, rows[True][0])  # the same episode: only the labels differ
-    assert cells[[0, 1, 4]].tolist() == [[-5, 2], [-4, 0], [1, -1]]  # (-5, 2): off ROUND, nearest (-4, 2)
-    # 4 cells of ROUND on from (-4, 2), (-4, 0) and (1, -1) lie at (-2.5, -0.5), (-0.5, -0.5) and (3.5, 1.5);
-    # in sight: (-3.5, 2.5) -> (-2.5, -0.5) crosses (-3, 1), (-3.5, 0.5) -> (-2.5, -0.5) crosses (-3, 0) and
-    # (1.5, -0.5) -> (3.5, 0.5) crosses (2, 0), none of them on ROUND: each stops a cell or more earlier
-    np.testing.assert_allclose(blind[[0, 1, 4]], [[-2.5, -0.5], [-0.5, -0.5], [3.5, 1.5]], atol=1e-5)
-    np.testing.assert_allclose(rows[True][1][[0, 1, 4]], [[-3.5, -0.5], [-3.5, -0.5], [3.5, -0.5]], atol=1e-5)
-    np.testing.assert_allclose(rows[True][1][[2, 3, 5, 6]], blind[[2, 3, 5, 6]], atol=1e-5)  # straight runs, the goal
-    with pytest.raises(ValueError, match="route_sight must be a bool, True only with goal_return"):
-        preset("hacx", levels=2, explore_return=2.0, route_sight=True)
 
 
 def test_pi_es_returns_are_not_route_rows():

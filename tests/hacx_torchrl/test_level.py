@@ -37,27 +37,6 @@ def test_numpy_snapshot_matches_torch():
     np.testing.assert_allclose(fast, ref, rtol=1e-4, atol=1e-5)
 
 
-@pytest.mark.parametrize("heads, output, relative", [(1, "sigmoid", False), (2, "sigmoid", True), (2, "linear", True)])
-def test_critic_numpy_snapshot_matches_torch(heads, output, relative):
-    torch.manual_seed(0)
-    proj = (np.eye(3)[:, :2], np.array([0.5, -0.5])) if relative else None
-    critic = BoundedCritic(obs_dim=3, goal_dim=2, action_dim=2, q_bound=10, heads=heads, output=output, q_init=5.0,
-                           input_scale=[1, 2, 3, 4, 5, 6, 7] if relative else None,
-                           goal_projection=proj, action_projection=proj)
-    with torch.no_grad():
-        for p in critic.parameters():
-            p.normal_(0, 0.3 if relative else 0.2)  # about centred on the sigmoid (q_init = q_bound / 2): not flat, not saturated
-    s, g, a = (np.random.default_rng(i).normal(0, 3, (9, d)) for i, d in enumerate((3, 2, 2)))
-    ref = critic(*(torch.tensor(x, dtype=torch.float32) for x in (s, g, a)))[:, 0].detach().numpy()
-    got = critic.numpy_snapshot()(s, g, a)
-    assert got.shape == (9,) and np.ptp(ref) > 0.5  # not flat: the check can fail
-    np.testing.assert_allclose(got, ref, rtol=1e-4, atol=1e-4)
-    pi_e = BoundedCritic(obs_dim=3, goal_dim=0, action_dim=2, q_bound=10)  # no goal input
-    np.testing.assert_allclose(pi_e.numpy_snapshot()(s, a),
-                               pi_e(torch.tensor(s, dtype=torch.float32), torch.tensor(a, dtype=torch.float32))[:, 0]
-                               .detach().numpy(), rtol=1e-4, atol=1e-5)
-
-
 def test_input_scale_divides_the_input_in_torch_and_in_the_numpy_snapshot():
     from hacx_torchrl.level import BoundedCritic
 
@@ -163,7 +142,7 @@ def test_action_range_proposes_around_the_state_in_torch_and_in_the_numpy_snapsh
     np.testing.assert_allclose(got, want, atol=1e-5)
     np.testing.assert_allclose(actor.numpy_snapshot()(s, np.zeros((2, 2))), want, atol=1e-6)
     assert actor.action_range[2].tolist() == [1.0, 2.0]
-    # its box (where actor_search draws candidates): (x, y) +- (1, 2), clipped to [-10, 10]
+    # its box: (x, y) +- (1, 2), clipped to [-10, 10]
     low, high = actor.box(torch.tensor(s, dtype=torch.float32))
     np.testing.assert_allclose(low.numpy(), [[8.8, -10.0], [-1.0, -1.0]], atol=1e-5)
     np.testing.assert_allclose(high.numpy(), [[10.0, -7.5], [1.0, 3.0]], atol=1e-5)
@@ -238,8 +217,6 @@ def test_hierarchy_forward_is_greedy_top_down():
         (dict(subgoal_range=[1.0]), "subgoal_range"),  # 3 levels: 2 values (levels 1 and 2)
         (dict(subgoal_range=[1.0, 0.0]), "subgoal_range"),
         (dict(subgoal_range=4.0), "subgoal_range"),
-        (dict(critic_heads=0), "critic_heads"),
-        (dict(critic_heads=[2, 2]), "critic_heads"),
     ],
 )
 def test_config_errors_name_the_field(kwargs, field):
@@ -272,25 +249,3 @@ def test_a_sigmoid_critic_at_its_floor_passes_no_gradient_and_a_linear_one_does(
     assert g_sig.norm() < 1e-4 * g_lin.norm() and g_lin.norm() > 0
     with pytest.raises(ValueError, match="output"):
         BoundedCritic(obs_dim=4, goal_dim=0, action_dim=2, q_bound=10, output="tanh")
-
-
-def test_a_critic_with_two_heads_is_valued_by_their_minimum():
-    from hacx_torchrl.level import BoundedCritic
-
-    torch.manual_seed(0)
-    one = BoundedCritic(obs_dim=4, goal_dim=2, action_dim=2, q_bound=10)
-    two = BoundedCritic(obs_dim=4, goal_dim=2, action_dim=2, q_bound=10, heads=2)
-    assert set(one.state_dict()) == {k for k in two.state_dict() if not k.startswith("twins.")}  # HAC's keys kept
-    with torch.no_grad():
-        list(two.twins[0].modules())[-1].bias.add_(torch.tensor([3.0]))  # second head lower: its sigmoid nearer 1
-    obs, goal, act = torch.randn(8, 4), torch.randn(8, 2), torch.randn(8, 2)
-    heads = two.head_values(obs, goal, act)
-    first = -10 * torch.sigmoid(two.net(torch.cat([obs, goal, act], -1)) + two.q_offset)
-    assert heads.shape == (8, 2) and torch.allclose(heads[:, :1], first)
-    assert torch.equal(two(obs, goal, act), heads.amin(-1, keepdim=True)) and (heads[:, 1] < heads[:, 0]).all()
-    lvl = HierarchyConfig(levels=2, critic_heads=[1, 2])
-    agent = Hierarchy(lvl, line_spec())
-    assert [level.critic.module.heads for level in agent.levels] == [1, 2]
-    for bad in (0, 1.5, True):
-        with pytest.raises(ValueError, match="heads"):
-            BoundedCritic(obs_dim=4, goal_dim=2, action_dim=2, q_bound=10, heads=bad)

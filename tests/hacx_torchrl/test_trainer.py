@@ -184,8 +184,7 @@ def test_bad_config():
         TrainerConfig(batch_size=0).validate()
     with pytest.raises(ValueError, match="explore_reward must be 'current' or 'stored'"):
         TrainerConfig(explore_reward="later")
-    for name, value in (("preact_l2", -1.0), ("preact_l2", float("nan")), ("target_margin", 0.6),
-                        ("actor_search", -1), ("actor_search", 1.5)):
+    for name, value in (("preact_l2", -1.0), ("preact_l2", float("nan")), ("target_margin", 0.6)):
         with pytest.raises(ValueError, match=name):
             TrainerConfig(**{name: value})
     with pytest.raises(ValueError, match="learn_processes must be 1 or 2"):
@@ -193,15 +192,6 @@ def test_bad_config():
     for kw in ({"learn_threads": 2}, {"device": "cuda"}):
         with pytest.raises(ValueError, match="learn_processes must be 1 unless device is 'cpu' and learn_threads is 1"):
             TrainerConfig(learn_processes=2, **kw)
-
-
-def test_actor_search_reaches_the_top_levels_pi_g_only(tmp_path):
-    env = GoalEnv(hacx_envs.load("point", "reacher", task_kwargs={"random": 0}))
-    agent = Hierarchy(preset("hacx", levels=3, horizon=3), env.hierarchy_spec)
-    spec = env.hierarchy_spec.end_goal
-    rnd = RNDCurriculum(input_low=spec.low, input_high=spec.high, seed=0)
-    t = Trainer(env, agent, TrainerConfig(actor_search=8, progress=False), run_dir=str(tmp_path), rnd=rnd)
-    assert [lr.loss.actor_search for lr in t.learners] == [0, 0, 8] and t.explorer.loss.actor_search == 0
 
 
 def test_exploration_metrics_logged(tmp_path):
@@ -235,15 +225,11 @@ def _level_batch(n, obs_dim, goal_dim, action_dim, seed=0):
     return TensorDict(td, [n])
 
 
-@pytest.mark.parametrize("explore_head, clip, action_l2, preact_l2, margin, heads, search, policy_search, imitation", [
-    (*case, 0.0) for case in [(False, True, 0.0, 0.0, 0.0, 1, 0, 0), (False, False, 0.0, 0.0, 0.0, 1, 0, 0), (True, True, 0.0, 0.0, 0.0, 1, 0, 0),
-    (False, True, 0.5, 0.0, 0.0, 1, 0, 0), (False, True, 0.0, 0.3, 0.0, 1, 0, 0), (False, True, 0.5, 0.3, 0.2, 1, 0, 0),
-    (True, True, 0.0, 0.3, 0.2, 1, 0, 0), (False, True, 0.0, 0.0, 0.0, 2, 0, 0), (False, False, 0.5, 0.3, 0.2, 2, 0, 0),
-    (False, True, 0.0, 0.0, 0.0, 1, 16, 0), (False, True, 0.0, 0.3, 0.2, 2, 16, 0), (True, True, 0.0, 0.0, 0.0, 1, 8, 0),
-    (False, True, 0.0, 0.0, 0.0, 1, 0, 32), (False, True, 0.0, 0.3, 0.2, 2, 8, 32)]
-] + [(False, True, 0.0, 0.0, 0.0, 1, 0, 0, 0.7), (False, False, 0.5, 0.3, 0.2, 2, 8, 32, 1.5)])  # + route imitation
-def test_one_fast_update_gives_the_hacloss_update(explore_head, clip, action_l2, preact_l2, margin, heads, search,
-                                                  policy_search, imitation):
+@pytest.mark.parametrize("explore_head, clip, preact_l2, margin, imitation", [
+    (False, True, 0.0, 0.0, 0.0), (False, False, 0.0, 0.0, 0.0), (True, True, 0.0, 0.0, 0.0), (False, True, 0.3, 0.0, 0.0),
+    (False, True, 0.3, 0.2, 0.0), (True, True, 0.3, 0.2, 0.0), (False, False, 0.3, 0.2, 0.0),
+    (False, True, 0.0, 0.0, 0.7), (False, False, 0.3, 0.2, 1.5)])  # the last two: + route imitation
+def test_one_fast_update_gives_the_hacloss_update(explore_head, clip, preact_l2, margin, imitation):
     # Same weights, batch and (non-trivial) Adam state: one update through each path.
     import copy
 
@@ -251,12 +237,10 @@ def test_one_fast_update_gives_the_hacloss_update(explore_head, clip, action_l2,
     from hacx_torchrl.trainer import _Learner
 
     torch.manual_seed(0)
-    lvl = Level(1, obs_dim=6, goal_dim=3, action_low=[-1, -2], action_high=[1, 2], horizon=3, explore=True,
-                critic_heads=heads)
+    lvl = Level(1, obs_dim=6, goal_dim=3, action_low=[-1, -2], action_high=[1, 2], horizon=3, explore=True)
     actor, critic = (lvl.explore_actor, lvl.explore_critic) if explore_head else (lvl.actor, lvl.critic)
-    kw = dict(q_bound=3.0, gamma=0.98, lr=1e-2, clip_target=clip, action_l2=action_l2,
-              action_bounds=(lvl.action_low, lvl.action_high), preact_l2=preact_l2, target_margin=margin,
-              actor_search=search, policy_search=policy_search, imitation=imitation)
+    kw = dict(q_bound=3.0, gamma=0.98, lr=1e-2, clip_target=clip, preact_l2=preact_l2, target_margin=margin,
+              imitation=imitation)
     ref = _Learner(actor, critic, **kw)
     for s in range(3):  # some Adam state first, through the reference path
         ref.update(_level_batch(64, 6, 0 if explore_head else 3, 2, seed=10 + s))
@@ -265,7 +249,7 @@ def test_one_fast_update_gives_the_hacloss_update(explore_head, clip, action_l2,
     fast.load_state_dict(copy.deepcopy(ref.state_dict()))
     batch = _level_batch(64, 6, 0 if explore_head else 3, 2, seed=1)
     before = [p.detach().clone() for p in a2.parameters()]
-    torch.manual_seed(7)  # the same search candidates on both paths
+    torch.manual_seed(7)  # the same RNG state on both paths
     demo = _level_batch(16, 6, 3, 2, seed=2).select("observation", "goal", "action") if imitation else None
     m_ref = ref.update(batch.clone(), demo)
     torch.manual_seed(7)
@@ -341,46 +325,6 @@ def test_device_option_puts_the_learning_step_there_and_the_collector_resyncs(tm
     assert (t.collector._actors[0].layers[0][0] == w).all()
     with pytest.raises(ValueError, match="device"):
         TrainerConfig(device="bogus").validate()
-
-
-@pytest.mark.parametrize("explore_reward", ["current", "stored"])
-def test_explore_new_share_puts_that_share_of_paying_rows_in_each_batch(tmp_path, monkeypatch, explore_reward):
-    # 3 updates of 16 rows: with share 0.25, the first 4 columns of each batch are rows that pay
-    # pi_e (a hindsight action reaching a new state), whatever their share of the buffer.
-    from hacx_torchrl.trainer import _gather
-
-    t = make_trainer(tmp_path, "hacx", phase_episodes=100, explore_reward=explore_reward)
-    t.config.updates, t.config.batch_size, t.config.pretrain_episodes, t.config.explore_new_share = 3, 16, 0, 0.25
-    for _ in range(3):
-        t.store(t.collector.rollout())
-    rb = t.explore_buffer
-    every = rb.storage[:len(rb)]
-    ha = every.get("transition_type") == int(TransitionType.HINDSIGHT_ACTION)
-    paying = torch.nonzero(ha).reshape(-1)[:2]  # two rows pay now, nothing else does
-    x0 = every.get(t.rnd.in_keys[0])[paying][:, 0]
-    if explore_reward == "stored":
-        r = torch.full_like(every.get(t.rnd.out_keys[0]), -1.0)
-        r[paying] = 0.0
-        rb.storage._storage.get(t.rnd.out_keys[0])[:len(rb)].copy_(r)  # the rewards stored with the rows
-    else:
-        monkeypatch.setattr(t.rnd, "_apply_transform", lambda x: torch.isin(x[..., 0], x0).float().sub(1).unsqueeze(-1))
-    seen = []
-    monkeypatch.setattr(t, "_run_updates", lambda name, learner, cur, rows: seen.append((name, rows)) or {})
-    torch.manual_seed(3)
-    t.learn()
-    [rows] = [r for name, r in seen if name == "explore"]
-    assert len(rb) > 16
-    reward = rows.get(("next", "reward")).reshape(3, 16)
-    assert (reward[:, :4] == 0).all()  # the share, exactly
-    assert bool(torch.isin(rows.get("index").reshape(3, 16)[:, :4], every.get("index")[paying]).all())
-    t.config.explore_new_share = 0.0  # off: the uniform draw, where two paying rows are rare
-    seen.clear()
-    torch.manual_seed(3)
-    t.learn()
-    [rows] = [r for name, r in seen if name == "explore"]
-    assert (rows.get(("next", "reward")) == 0).float().mean() < 0.25
-    with pytest.raises(ValueError, match="explore_new_share"):
-        TrainerConfig(explore_new_share=1.5)
 
 
 @pytest.mark.parametrize("explore_reward", ["current", "stored"])

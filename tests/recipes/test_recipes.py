@@ -140,8 +140,7 @@ def test_noise_random_and_pretrain_flags_reach_the_run(tmp_path):
             "--subgoal-velocity", "on", "--rnd-update-steps", "50", "--rnd-epsilon", "0.3", "--explore-critic", "linear",
             "--input-scale", "bounds", "--goal-input", "relative", "--explore-reward", "stored", "--subgoal-range", "0.5",
             "--penalty-goals", "also-subgoal", "--horizon", "4", "--top-horizon", "7", "--collect", "ahead",
-            "--action-l2", "0.25", "--explore-new-share", "0.1", "--preact-l2", "0.001", "--target-margin", "0.01",
-            "--critic-heads", "2", "--actor-search", "8", "--policy-search", "16", "--search-target", "search"]
+            "--preact-l2", "0.001", "--target-margin", "0.01"]
     [config] = configs_from_args(parser, parser.parse_args(argv), "reacher")
     trainer = build_run(config, str(tmp_path / "run"))
     assert (trainer.rnd.update_steps, trainer.rnd.epsilon) == (50, 0.3)
@@ -154,15 +153,9 @@ def test_noise_random_and_pretrain_flags_reach_the_run(tmp_path):
     assert [lvl.horizon for lvl in trainer.agent.levels] == [4, 7] and top.q_bound == 7.0  # -H of the top level
     assert trainer.collector.horizon == [4, 7] and trainer.agent.config.penalty_goals == "also-subgoal"
     assert trainer.config.collect == "ahead"
-    assert [lr.loss.action_l2 for lr in trainer.learners] == [0.25, 0.0]  # level 0's primitive actions only
     assert [lr.loss.preact_l2 for lr in trainer.learners] == [0.001, 0.001] and trainer.explorer.loss.preact_l2 == 0
     assert [lr.loss.target_bounds for lr in trainer.learners] == [(-0.99 * 4, 0.0), (-0.99 * 7, 0.0)]
     assert trainer.explorer.loss.target_bounds == (-7.0, 0.0)  # pi_e keeps HAC's clip
-    assert [lr.loss.heads for lr in trainer.learners] == [2, 2] and trainer.explorer.loss.heads == 1
-    assert [lr.loss.actor_search for lr in trainer.learners] == [0, 8] and trainer.explorer.loss.actor_search == 0
-    assert [lr.loss.policy_search for lr in trainer.learners] == [0, 16] and trainer.agent.config.policy_search == 16
-    assert trainer.agent.config.search_target == "search"
-    assert trainer.config.explore_new_share == 0.1
     assert trainer.agent.levels[0].action_range is None and top.action_range[2].tolist() == [0.5] * 4
     assert top.explore_actor.module.action_range[2].tolist() == [0.5] * 4  # pi_e proposes in the same box
     assert [lvl.random_action_prob for lvl in trainer.agent.levels] == [0.2, 0.2]
@@ -189,13 +182,12 @@ def test_noise_random_and_pretrain_flags_reach_the_run(tmp_path):
     assert (frontier.lookahead, frontier.cell, frontier.patience) == (10.0, D.RETURN_CELL, D.RETURN_PATIENCE)
     assert frontier.rest_dims == []  # the point's default subgoal: (x, y)
     assert not build_run(ret, str(tmp_path / "return")).collector.goal_return  # the paper's pi_g, by default
-    assert not frontier.shrink and not frontier.sight  # the committed return runs' rules
+    assert not frontier.shrink  # the committed return runs' rule
     [goal] = configs_from_args(parser, parser.parse_args(["--walker", "point", "--explore-return", "10", "--goal-return",
-                                                          "on", "--return-shrink", "on", "--return-patience", "2500",
-                                                          "--return-sight", "on"]),
+                                                          "on", "--return-shrink", "on", "--return-patience", "2500"]),
                                "reacher")
     col = build_run(goal, str(tmp_path / "goal")).collector
-    assert col.goal_return and col.frontier.shrink and col.frontier.sight and col.frontier.patience == 2500
+    assert col.goal_return and col.frontier.shrink and col.frontier.patience == 2500
     assert build_run(goal, str(tmp_path / "goal")).route_buffer is None  # the paper's DDPG actor, by default
     [imitate] = configs_from_args(parser, parser.parse_args(["--walker", "point", "--explore-return", "10", "--goal-return",
                                                              "on", "--route-imitation", "0.5"]), "reacher")
@@ -207,29 +199,8 @@ def test_noise_random_and_pretrain_flags_reach_the_run(tmp_path):
                                                              "on", "--route-imitation", "0.5", "--route-rows", "reached"]),
                                   "reacher")
     assert build_run(reached, str(tmp_path / "reached")).config.route_rows == "reached"
-    assert t.collector.route_lookahead == D.ROUTE_LOOKAHEAD == 0.0  # the return's own subgoals, by default
-    [ahead] = configs_from_args(parser, parser.parse_args(["--walker", "point", "--explore-return", "10", "--goal-return",
-                                                           "on", "--route-imitation", "0.5", "--route-lookahead", "5"]),
-                                "reacher")
-    assert build_run(ahead, str(tmp_path / "ahead")).collector.route_lookahead == 5.0
-    assert not t.collector.route_sight and not D.ROUTE_SIGHT  # wherever the lookahead's cell lies, by default
-    [sight] = configs_from_args(parser, parser.parse_args(["--walker", "point", "--explore-return", "10", "--goal-return",
-                                                           "on", "--route-imitation", "0.5", "--route-sight", "on"]),
-                                "reacher")
-    col = build_run(sight, str(tmp_path / "sight")).collector
-    assert col.route_sight and not col.frontier.sight  # the rows' labels only, not the returns' proposals
-    assert t.collector.goal_share == D.GOAL_RETURN_SHARE == 1.0  # every pi_g episode routes, by default
-    [share] = configs_from_args(parser, parser.parse_args(["--walker", "point", "--explore-return", "10", "--goal-return",
-                                                           "on", "--goal-return-share", "0.5"]), "reacher")
-    assert build_run(share, str(tmp_path / "share")).collector.goal_share == 0.5
-    assert build_run(defaults, str(tmp_path / "default")).learners[0].loss.action_l2 == D.ACTION_L2 == 0.0  # HAC's
     assert build_run(defaults, str(tmp_path / "default")).learners[1].loss.preact_l2 == D.PREACT_L2 == 0.0  # HAC's
     assert build_run(defaults, str(tmp_path / "default")).learners[1].loss.target_margin == D.TARGET_MARGIN == 0.0
-    assert build_run(defaults, str(tmp_path / "default")).learners[1].loss.heads == D.CRITIC_HEADS == 1  # HAC's
-    assert build_run(defaults, str(tmp_path / "default")).learners[1].loss.actor_search == D.ACTOR_SEARCH == 0
-    assert build_run(defaults, str(tmp_path / "default")).learners[1].loss.policy_search == D.POLICY_SEARCH == 0
-    assert build_run(defaults, str(tmp_path / "default")).agent.config.search_target == D.SEARCH_TARGET == "actor"
-    assert build_run(defaults, str(tmp_path / "default")).config.explore_new_share == D.EXPLORE_NEW_SHARE == 0.0
     assert {lvl.horizon for lvl in build_run(defaults, str(tmp_path / "default")).agent.levels} == {D.HORIZON}
     assert (RNDCurriculum(input_low=[0.0], input_high=[1.0]).update_steps, defaults.rnd_epsilon) == (500, 0.5)
     # a run made before these flags existed (no such fields in its config.json) still resumes
@@ -237,8 +208,7 @@ def test_noise_random_and_pretrain_flags_reach_the_run(tmp_path):
            if k not in ("noise", "random_action_prob", "pretrain", "subgoal_velocity", "checkpoint_every",
                          "rnd_update_steps", "rnd_epsilon", "explore_critic", "input_scale", "goal_input",
                          "explore_reward", "subgoal_range", "penalty_goals", "top_horizon", "collect",
-                         "action_l2", "explore_new_share", "preact_l2", "target_margin",
-                         "critic_heads", "actor_search", "policy_search", "search_target")}
+                         "preact_l2", "target_margin")}
     (tmp_path / "old").mkdir()
     (tmp_path / "old" / "config.json").write_text(json.dumps(old))
     _claim(parser, str(tmp_path / "old"), defaults, resume=True)  # no SystemExit
@@ -249,11 +219,6 @@ def test_noise_random_and_pretrain_flags_reach_the_run(tmp_path):
     assert rebuilt.agent.levels[-1].action_range is None  # and subgoals anywhere (HAC's)
     assert rebuilt.agent.config.penalty_goals == "goal" and rebuilt.agent.levels[-1].horizon == defaults.horizon
     assert rebuilt.config.collect == "serial"
-    assert rebuilt.config.action_l2 == 0.0 and rebuilt.learners[0].loss.action_l2 == 0.0  # no penalty then
-    assert rebuilt.config.explore_new_share == 0.0  # and uniform batches
-    assert rebuilt.agent.levels[-1].critic.module.heads == 1  # one critic then
-    assert rebuilt.learners[-1].loss.actor_search == 0  # and DDPG's actor alone
-    assert rebuilt.agent.config.policy_search == 0  # acting with it
     assert rebuilt.config.preact_l2 == 0.0 and rebuilt.learners[0].loss.target_bounds[0] == -defaults.horizon
 
 
