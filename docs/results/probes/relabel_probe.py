@@ -5,6 +5,7 @@
 candidates the level below rates > q. Prints, from corridor states, where the top critic's best
 candidate goes along the corridor (goal 60 m along, and the end goal). Reads the run, writes nothing.
 Usage: .venv/bin/python docs/results/probes/relabel_probe.py RUN_DIR --p 0.5 --updates 3000 [--search 32 --filter -8]
+--search needs hacx_torchrl.policy_search, removed in issue 41: `git checkout deviations-2026-12`.
 """
 import argparse, copy
 import numpy as np, torch

@@ -6,6 +6,7 @@ over visited cells (--sight on) or not (--sight off: the rows' own rule); trains
 STEPS updates on W * BC(relabelled rows) - Q (critic fixed, batch 256); then NEVAL greedy test
 episodes. Reads the run, writes nothing.
 Usage: .venv/bin/python docs/results/probes/sight_probe.py RUN_DIR --sight on [--look 10 --w 100 --steps 3000 --neval 8]
+Sight (FrontierReturn's sight=, ahead) was removed in issue 41: run it from `git checkout deviations-2026-12`.
 """
 import argparse
 
