@@ -138,6 +138,9 @@ def _pm(values: pd.Series, digits: int) -> str:
     return f"{_num(values.mean(), digits)} ± {_num(values.std(ddof=0), digits)}"
 
 
+NEAR_M = 1.0  # "reached the goal's neighbourhood in training": closest distance within 1 m (issue 42's table)
+
+
 def seed_record(run_dir: str, budget: int | None = None) -> dict:
     """One run folder's numbers for a results table.
 
@@ -145,7 +148,9 @@ def seed_record(run_dir: str, budget: int | None = None) -> dict:
     success, closest distance); ``best``: its best evaluation's success; ``cells``: visited
     cells at its last training row; ``first50``: the first evaluation with >= 50 % greedy
     success (``None``: none); ``evals``: success and closest distance by evaluation episode;
-    ``truncated``: fewer training rows than ``budget``.
+    ``truncated``: fewer training rows than ``budget``; ``first_near``: the first training episode
+    that came within :data:`NEAR_M` of the goal; ``eval_mean``: the mean greedy success over the
+    evaluations after episode 0.
     """
     with open(os.path.join(run_dir, "config.json")) as f:
         cfg = json.load(f)
@@ -158,12 +163,16 @@ def seed_record(run_dir: str, budget: int | None = None) -> dict:
     last = evals.iloc[-1]
     reached = evals[evals["success"] >= 0.5]
     cells = train["visited_cells"].iloc[-1] if "visited_cells" in train else float("nan")
+    near = train[train["closest_distance"] <= NEAR_M]
+    later = evals[evals["episode"] > 0]  # the evaluation at 0 is the untrained hierarchy's
     return {
         "dir": run_dir, "config": cfg, "seed": cfg.get("seed"), "rows": len(train),
         "truncated": budget is not None and len(train) < budget,
         "final_episode": int(last["episode"]), "success": float(last["success"]),
         "closest": float(last["closest_distance"]), "best": float(evals["success"].max()),
         "cells": float(cells), "first50": None if reached.empty else int(reached["episode"].iloc[0]),
+        "first_near": None if near.empty else int(near["episode"].iloc[0]),
+        "eval_mean": float(later["success"].mean()) if len(later) else float("nan"),
         "evals": {int(e): (float(s), float(c)) for e, s, c in
                   zip(evals["episode"], evals["success"], evals["closest_distance"])},
     }
@@ -235,7 +244,7 @@ class Group:
         self.budget = int(spec["budget"])
         folder = os.path.join(root, spec["runs"])
         self.records = [seed_record(os.path.join(folder, f"seed_{s}"), self.budget) for s in spec["seeds"]]
-        self.frame = pd.DataFrame([{k: r[k] for k in ("seed", "success", "closest", "best", "cells")}
+        self.frame = pd.DataFrame([{k: r[k] for k in ("seed", "success", "closest", "best", "cells", "eval_mean")}
                                    for r in self.records])
         devs = [deviations(r["config"], reference) for r in self.records]
         keys = sorted(set().union(*devs))
@@ -261,6 +270,9 @@ class Group:
             "reach50": self.reach50, "reach50_count": lambda: f"{self.n50} of {len(self.records)}",
             "first50": lambda: " / ".join("never" if r["first50"] is None else _num(r["first50"], 0)
                                           for r in self.records),
+            "first_near": lambda: " / ".join("never" if r["first_near"] is None else _num(r["first_near"], 0)
+                                             for r in self.records),
+            "eval_mean": lambda: _pm(f["eval_mean"], 2),
             "finals": lambda: " / ".join(f"{r['success']:.2f}" for r in self.records),
             "differs": self.differs,
             "nonzero": self.nonzero,

@@ -96,3 +96,17 @@ def test_a_marker_without_a_table_is_an_error(tiny, capsys):
     (tiny / "doc.md").write_text((tiny / "doc.md").read_text() + "<!-- table:nope -->\n<!-- /table:nope -->\n")
     assert results.main(["--tables", str(tiny / "tables.toml"), "--check"]) == 2
     assert "nope" in capsys.readouterr().err
+
+
+def test_first_training_episode_near_the_goal_and_mean_success_over_evaluations(tmp_path):
+    folder = str(tmp_path / "seed_0")
+    _run(folder, 0, [(0, 0.0, 5.0), (2, 0.6, 1.0), (4, 0.3, 2.0)], cells=10, train_rows=4)
+    log = pd.read_csv(os.path.join(folder, "log.csv"))
+    log.loc[(log["kind"] == "train") & (log["episode"] == 2), "closest_distance"] = 1.0  # within 1 m: counts
+    log.loc[(log["kind"] == "train") & (log["episode"] == 1), "closest_distance"] = 1.01
+    log.to_csv(os.path.join(folder, "log.csv"), index=False)
+    rec = results.seed_record(folder, budget=4)
+    assert rec["first_near"] == 2
+    assert rec["eval_mean"] == pytest.approx(0.45)  # (0.6 + 0.3) / 2: the evaluation at 0 is left out
+    _run(str(tmp_path / "seed_1"), 1, [(0, 0.0, 5.0)], cells=3, train_rows=2)
+    assert results.seed_record(str(tmp_path / "seed_1"))["first_near"] is None
