@@ -240,14 +240,19 @@ def test_a_run_folder_has_one_writer_at_a_time(references, tmp_path):
     from hacx_torchrl.csv_logger import CSVLogger
 
     pid = _forked([*SHORT, "--out", str(out)], err, (CSVLogger, "log", 0), pause, wait=False)
-    os.read(ready_r, 1)  # the run is training, and holds the folder
-    assert _forked([*SHORT, "--out", str(out), "--resume"], tmp_path / "err2") == 2  # a second writer
-    line = _last_line(tmp_path / "err2")
-    assert f"--out: {out} is in use by another run (pid {pid})" in line, line
-    assert _forked([*SHORT, "--out", str(out)], tmp_path / "err2") == 2  # a second fresh start
-    assert "pass --resume" in _last_line(tmp_path / "err2")
-    trainer = rebuild_run(str(out))  # inspecting needs no lock
-    assert trainer.load_checkpoint() and trainer.episode == 4
+    try:
+        os.read(ready_r, 1)  # the run is training, and holds the folder
+        assert _forked([*SHORT, "--out", str(out), "--resume"], tmp_path / "err2") == 2  # a second writer
+        line = _last_line(tmp_path / "err2")
+        assert f"--out: {out} is in use by another run (pid {pid})" in line, line
+        assert _forked([*SHORT, "--out", str(out)], tmp_path / "err2") == 2  # a second fresh start
+        assert "pass --resume" in _last_line(tmp_path / "err2")
+        trainer = rebuild_run(str(out))  # inspecting needs no lock
+        assert trainer.load_checkpoint() and trainer.episode == 4
+    except BaseException:
+        os.kill(pid, signal.SIGKILL)  # or the paused run waits forever
+        os.waitpid(pid, 0)
+        raise
     os.write(go_w, b"x")
     assert os.waitstatus_to_exitcode(os.waitpid(pid, 0)[1]) == 0, open(err).read()
     _same_run(out, references["args"])
