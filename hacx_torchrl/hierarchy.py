@@ -44,7 +44,8 @@ class HierarchyConfig:
         explore_return: ``L`` m (0: off, the paper's): pi_e's episodes first return to a visited
             cell drawn with Go-Explore's count weight, the top level proposing subgoals ``L`` m
             of path ahead over the visited cells' graph, and pi_e acts from where that ends
-            (:class:`~hacx_torchrl.frontier.FrontierReturn`; this project's option).
+            (:class:`~hacx_torchrl.frontier.FrontierReturn`; this project's option). Without pi_e
+            (HAC, CHAC) it only builds that graph and sets ``goal_return``'s lookahead.
         return_cell: cell size (m) of that graph.
         return_patience: actions without a cell of planned path gained after which the return
             gives up and pi_e acts.
@@ -141,9 +142,10 @@ class HierarchyConfig:
                                  f", got {v!r}")
         if not _is_int(self.return_patience) or self.return_patience < 1:
             raise ValueError(f"HierarchyConfig.return_patience must be an int >= 1 (actions), got {self.return_patience!r}")
-        if self.explore_return and (kinds[-1] != "rnd" or self.levels < 2):
-            raise ValueError(f"HierarchyConfig.explore_return applies to a hierarchy with pi_e on its top level "
-                             f"(exploration 'rnd', levels > 1), got {kinds} ({self.levels} levels)")
+        if self.explore_return and (self.levels < 2 or (kinds[-1] != "rnd" and not self.goal_return)):
+            raise ValueError(f"HierarchyConfig.explore_return applies to a hierarchy (levels > 1) with pi_e on its top "
+                             f"level (exploration 'rnd') or with goal_return, got {kinds} ({self.levels} levels), "
+                             f"goal_return {self.goal_return!r}")
         if not isinstance(self.return_shrink, bool) or (self.return_shrink and not self.explore_return):
             raise ValueError(f"HierarchyConfig.return_shrink must be a bool, True only with explore_return > 0 (the "
                              f"return it shapes), got {self.return_shrink!r} with explore_return {self.explore_return!r}")

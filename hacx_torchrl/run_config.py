@@ -129,6 +129,8 @@ class RunConfig:
     rnd_update_steps: int = _field(D.RND_UPDATE_STEPS, "HACx/rnd: Adam steps of the RND predictor's end-of-phase "
                                    "update (fewer leave rarely visited states new)", low=1)
     rnd_epsilon: float = _field(D.RND_EPSILON, "HACx/rnd: novelty threshold (units of the target codes' spread)")
+    novelty: str = _field(D.NOVELTY, "HACx/rnd: what makes a state new for pi_e: rnd (the paper's RND curriculum) or "
+                          "count (a 1 m cell with no visit before this phase; same phases)", choices=D.NOVELTIES)
     explore_critic: str = _field(D.EXPLORE_CRITIC, "HACx/rnd: pi_e's critic output: sigmoid (HAC's bounded critic; "
                                  "it saturates at -H when no row reaches a new state) or linear (targets still "
                                  "clipped to [-H, 0])", choices=D.EXPLORE_CRITICS)
@@ -154,7 +156,8 @@ class RunConfig:
     explore_return: float = _field(D.EXPLORE_RETURN, "HACx: pi_e's episodes first return to a visited cell drawn "
                                    "with Go-Explore's weight 1/sqrt(1 + visits), the top level's subgoals this many m "
                                    "of path ahead over the visited cells' graph; pi_e acts from where the return ends "
-                                   "(0: off, the paper's)", low=0.0)
+                                   "(0: off, the paper's; without pi_e, with --goal-return on: only the graph and the "
+                                   "goal returns' lookahead)", low=0.0)
     return_patience: int = _field(D.RETURN_PATIENCE, "with --explore-return, actions without a cell of planned path "
                                   "gained after which a return gives up", low=1)
     return_shrink: str = _field("on" if D.RETURN_SHRINK else "off", "with --explore-return, halve the return's "
@@ -204,14 +207,18 @@ class RunConfig:
         ):
             raise ConfigError("subgoal_range", f"needs {levels - 1} values (levels 1 to {levels - 1}) > 0 (finite), "
                                                f"got {list(self.subgoal_range)}")
-        if self.explore_return and (PRESETS[self.method].get("exploration") != "top" or levels == 1):
-            raise ConfigError("explore_return", f"applies to --method hacx (pi_e above other levels), got --method "
-                                                f"{self.method} with {levels} level(s)")
+        if self.explore_return and (levels == 1 or (PRESETS[self.method].get("exploration") != "top"
+                                                     and self.goal_return != "on")):
+            raise ConfigError("explore_return", f"applies to --method hacx (pi_e above other levels) or, with "
+                                                f"--goal-return on, to any hierarchy; got --method {self.method} "
+                                                f"with {levels} level(s)")
         if not self.explore_return:
             defaults = {f.name: f.default for f in dataclasses.fields(self)}
             for name in ("return_patience", "return_shrink"):
                 if getattr(self, name) != defaults[name]:
                     raise ConfigError(name, "applies with --explore-return > 0 only")
+        if self.novelty != D.NOVELTY and PRESETS[self.method].get("exploration") != "top":
+            raise ConfigError("novelty", f"applies to methods with pi_e (hacx, rnd), got --method {self.method}")
         if self.goal_return == "on" and not self.explore_return:
             raise ConfigError("goal_return", "on needs --explore-return > 0 (the graph of visited cells it routes over)")
         if self.route_imitation and self.goal_return != "on":

@@ -196,11 +196,11 @@ ROUND = np.array([[-3.5, y] for y in (2.5, 1.5, 0.5)] + [[x, -0.5] for x in np.a
 
 
 def _walled_collector(goal_return: bool, route_to: int = len(ROUND), random_action_prob: float = 0.0, calls=None,
-                      horizon=(40, 12)):
+                      horizon=(40, 12), method="hacx"):
     """pi_g's scripted top level proposes the end goal itself (into the wall); the graph holds
     ``ROUND[:route_to]``; ``calls`` collects the states level 0's actor is called in."""
     env = GoalEnv(hacx_envs.make_task("point", WALLED, random=0, speed=0.2, max_actions=600))
-    agent = Hierarchy(preset("hacx", levels=2, horizon=list(horizon), tau=0.0, explore_return=2.0, goal_return=goal_return,
+    agent = Hierarchy(preset(method, levels=2, horizon=list(horizon), tau=0.0, explore_return=2.0, goal_return=goal_return,
                              noise=0.0, random_action_prob=random_action_prob, subgoal_test_prob=0.0),
                       env.hierarchy_spec)
     calls = [] if calls is None else calls
@@ -211,7 +211,7 @@ def _walled_collector(goal_return: bool, route_to: int = len(ROUND), random_acti
 
     to_goal = lambda obs, goal: goal[:2].copy()  # noqa: E731
     col = HierarchicalCollector(env, agent, frames_per_batch=1, max_frames_per_traj=600)
-    col.set_actors(([seek, to_goal], lambda obs, goal: obs[:2].copy()))
+    col.set_actors(([seek, to_goal], lambda obs, goal: obs[:2].copy() if method == "hacx" else None))
     col.frontier.record(ROUND[:route_to], ROUND[:route_to])
     return col
 
@@ -228,6 +228,19 @@ def test_goal_return_routes_pi_gs_training_episodes_round_the_wall_to_the_visite
     # no return before a training episode has visited the goal's cell
     half = _walled_collector(goal_return=True, route_to=10).rollout()["episodes"]
     assert np.isnan(float(half["return_distance"][0])) and not bool(half["success"][0])
+
+
+@pytest.mark.parametrize("method", ["hac", "chac"])
+def test_a_hierarchy_without_pi_e_routes_its_training_episodes_to_the_visited_goal_the_same_way(method):
+    # issue 42's ablation row (g): HAC with the goal return, no pi_e (explore_return: the graph and lookahead)
+    ref = _walled_collector(goal_return=True).rollout()["episodes"]
+    col = _walled_collector(goal_return=True, method=method)
+    assert not col.agent.config.explores  # no pi_e
+    ep = col.rollout()["episodes"]
+    assert float(ep["return_distance"][0]) == float(ref["return_distance"][0]) == 13.0
+    assert bool(ep["success"][0]) and int(ep["steps"][0]) == int(ref["steps"][0])
+    with pytest.raises(ValueError, match="explore_return applies"):
+        preset(method, levels=2, explore_return=2.0)  # without goal_return it would do nothing
 
 
 def test_the_levels_below_follow_a_goal_return_greedily_then_explore_on_its_last_stretch():

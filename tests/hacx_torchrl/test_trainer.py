@@ -38,8 +38,9 @@ def _comparable(df: pd.DataFrame) -> pd.DataFrame:
     return df.drop(columns=[c for c in df.columns if "time" in c]).reset_index(drop=True)
 
 
-@pytest.mark.parametrize("method, kw", [("hacx", {}), ("chac", {}), ("hacx", {"explore_return": 2.0, "tau": 1.0})],
-                         ids=["hacx", "chac", "hacx-explore-return"])
+@pytest.mark.parametrize("method, kw", [("hacx", {}), ("chac", {}), ("hacx", {"explore_return": 2.0, "tau": 1.0}),
+                                        ("hac", {"explore_return": 2.0, "goal_return": True})],
+                         ids=["hacx", "chac", "hacx-explore-return", "hac-goal-return"])
 def test_resume_continues_exactly(tmp_path, method, kw):
     straight = make_trainer(tmp_path / "a", method, **kw).train()
 
