@@ -145,6 +145,10 @@ EXPLORE_CRITICS = ("sigmoid", "linear")
 # MLP(.), targets still clipped to [-H, 0].
 EXPLORE_CRITIC = "sigmoid"
 EXPLORE_REWARDS = ("current", "stored")
+# Where pi_e's "new" comes from: rnd (the paper's RND curriculum) or count (variants.CountNovelty: visit
+# counts of the same 1 m cells frozen per phase; issue 42's ablation row e).
+NOVELTY = "rnd"
+NOVELTIES = ("rnd", "count")
 # When pi_e's RND reward is judged. current: at every sample, by the current predictor (rows of
 # past phases read -1 once their states are learned). stored: once, when the row is stored, by
 # the predictor of its phase, and kept with the row (HAC's code stores rewards with the

@@ -24,12 +24,13 @@ import torch
 
 import hacx_envs
 from hacx_torchrl.checkpoint import CheckpointError, intact, latest_checkpoint, verify
-from hacx_torchrl.defaults import DOMAIN_DEFAULTS, PREACT_L2, TARGET_MARGIN, WALKER_DEFAULTS
+from hacx_torchrl.defaults import DOMAIN_DEFAULTS, MAP_RESOLUTION, PREACT_L2, TARGET_MARGIN, WALKER_DEFAULTS
 from hacx_torchrl.goal_env import GoalEnv
 from hacx_torchrl.hierarchy import Hierarchy, preset
 from hacx_torchrl.rnd import RNDCurriculum
 from hacx_torchrl.run_config import ConfigError, RunConfig
 from hacx_torchrl.trainer import Trainer, TrainerConfig
+from hacx_torchrl.variants import CountNovelty
 
 __all__ = ["DOMAIN_DEFAULTS", "WALKER_DEFAULTS", "build_parser", "build_run", "check_output_file", "configs_from_args",
            "main", "open_run", "rebuild_run"]
@@ -184,8 +185,12 @@ def build_run(config: RunConfig, run_dir: str, *, progress: bool = True, device:
     rnd = None
     if hierarchy.config.explores:
         eg = env.hierarchy_spec.end_goal
-        rnd = RNDCurriculum(input_low=eg.low, input_high=eg.high, phase_episodes=config.rnd_phase,
-                            update_steps=config.rnd_update_steps, epsilon=config.rnd_epsilon, seed=config.seed)
+        if config.novelty == "count":
+            rnd = CountNovelty(input_low=eg.low, input_high=eg.high, cell=MAP_RESOLUTION,
+                               phase_episodes=config.rnd_phase, seed=config.seed)
+        else:
+            rnd = RNDCurriculum(input_low=eg.low, input_high=eg.high, phase_episodes=config.rnd_phase,
+                                update_steps=config.rnd_update_steps, epsilon=config.rnd_epsilon, seed=config.seed)
     cfg = TrainerConfig(
         episodes=config.episodes, max_steps=config.steps, pretrain_episodes=config.pretrain, updates=config.updates,
         batch_size=config.batch_size, eval_every=config.eval_every, test_episodes=config.test_episodes,

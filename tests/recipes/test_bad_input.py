@@ -53,6 +53,8 @@ TRAINING_CASES = [
     (["--top-horizon", "0"], "--top-horizon must be >= 1"),
     *[([f"--explore-return={v}"], "--explore-return must be >= 0 (a finite number)") for v in ("nan", "inf", "-1")],
     (["--method", "hac", "--explore-return", "20"], "--explore-return applies to --method hacx"),
+    (["--method", "hac", "--novelty", "count"], "--novelty applies to methods with pi_e (hacx, rnd)"),
+    (["--novelty", "counts"], "--novelty: invalid choice"),
     (["--explore-return", "20", "--collect", "ahead"], "--explore-return needs --collect serial"),
     (["--goal-return", "on"], "--goal-return on needs --explore-return > 0"),
     (["--return-shrink", "on"], "--return-shrink applies with --explore-return > 0 only"),

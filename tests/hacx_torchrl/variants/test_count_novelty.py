@@ -103,3 +103,17 @@ def test_hacx_trains_with_count_novelty_in_place_of_rnd_and_resumes_exactly(tmp_
     cmp = lambda df: df.drop(columns=[c for c in df.columns if "time" in c]).reset_index(drop=True)  # noqa: E731
     pd.testing.assert_frame_equal(cmp(resumed.logger.read()), cmp(log))
     assert (resumed.rnd.counts == full.rnd.counts).all()
+
+
+def test_a_run_config_with_novelty_count_composes_count_novelty(tmp_path):
+    from hacx_torchrl.experiment import build_run
+    from hacx_torchrl.rnd import RNDCurriculum
+    from hacx_torchrl.run_config import RunConfig
+
+    cfg = RunConfig(task="reacher", walker="point", method="hacx", levels=2, novelty="count").resolved()
+    trainer = build_run(cfg, str(tmp_path / "run"), progress=False)
+    assert isinstance(trainer.rnd, CountNovelty) and trainer.rnd.phase_episodes == cfg.rnd_phase
+    assert RunConfig.from_dict(cfg.to_dict()).novelty == "count"
+    old = {k: v for k, v in cfg.to_dict().items() if k != "novelty"}  # a config.json from before the field
+    plain = build_run(RunConfig.from_dict(old), str(tmp_path / "old"), progress=False)
+    assert type(plain.rnd) is RNDCurriculum
