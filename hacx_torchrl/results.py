@@ -272,7 +272,7 @@ class Group:
                                           for r in self.records),
             "first_near": lambda: " / ".join("never" if r["first_near"] is None else _num(r["first_near"], 0)
                                              for r in self.records),
-            "eval_mean": lambda: _pm(f["eval_mean"], 2),
+            "eval_mean": lambda: _pm(f["eval_mean"].dropna(), 2) if f["eval_mean"].notna().any() else "-",
             "finals": lambda: " / ".join(f"{r['success']:.2f}" for r in self.records),
             "differs": self.differs,
             "nonzero": self.nonzero,
