@@ -32,7 +32,7 @@ from hacx_torchrl.run_config import ConfigError, RunConfig
 from hacx_torchrl.trainer import Trainer, TrainerConfig
 from hacx_torchrl.variants import CountNovelty
 
-__all__ = ["DOMAIN_DEFAULTS", "WALKER_DEFAULTS", "build_parser", "build_run", "check_output_file", "configs_from_args",
+__all__ = ["DOMAIN_DEFAULTS", "OneLineParser", "WALKER_DEFAULTS", "build_parser", "build_run", "check_output_file", "configs_from_args",
            "main", "open_run", "rebuild_run"]
 
 _EXPLORATION_FIELDS = ("noise", "random_action_prob", "pretrain", "preact_l2", "target_margin")
@@ -45,9 +45,16 @@ _OWN_DIRS = ("checkpoint", "checkpoint.prev", "checkpoint.tmp", "checkpoint.tras
 _held: list[int] = []  # this process's run-folder locks
 
 
+class OneLineParser(argparse.ArgumentParser):
+    """An ``ArgumentParser`` whose errors are one line, without the usage block (``--help`` has it)."""
+
+    def error(self, message: str):
+        self.exit(2, f"{self.prog}: error: {message}\n")
+
+
 def build_parser(task: str) -> argparse.ArgumentParser:
     """The recipe's flags: one per :class:`RunConfig` field (help and defaults from it), then the launch options."""
-    p = argparse.ArgumentParser(
+    p = OneLineParser(
         prog=f"recipes/{task}.py",
         description=f"Train HACx or a baseline on the {task} domain (the paper's defaults, HAC's where it is silent).",
     )

@@ -15,6 +15,7 @@ import torch
 # hacx_envs first: on a headless machine it picks MuJoCo's EGL/OSMesa backend before dm_control loads
 from hacx_envs import GoalSpace, HierarchySpec
 from hacx_torchrl import GoalEnv, Hierarchy, HierarchyConfig, RNDCurriculum, Trainer, TrainerConfig
+from hacx_torchrl.experiment import OneLineParser
 from dm_control import suite  # noqa: E402
 
 
@@ -41,7 +42,7 @@ def make_env(seed: int) -> GoalEnv:
 
 
 if __name__ == "__main__":
-    p = argparse.ArgumentParser(description="3-level HACx on dm_control point_mass")
+    p = OneLineParser(description="3-level HACx on dm_control point_mass")
     p.add_argument("--episodes", type=int, default=200)
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--out", default="runs/custom_point_mass")

@@ -1,4 +1,4 @@
-"""Print per-level learning diagnostics of a saved run (hacx_torchrl.diagnostics).
+"""Print per-level learning diagnostics of a saved run (hacx_torchrl.analysis).
 
 For every level, on a sample of its replay buffer: the share of hindsight-goal rows
 that reach their goal and that already meet it at the start state, the actor's share
@@ -9,19 +9,19 @@ bottom level's progress towards subgoals placed around the start, and (``--path-
 how far along the maze the greedy hierarchy reaches goals the run visited. For a maze it
 first prints the visited frontier (how far along the corridor the run's visits go).
 ``--corridor-distances`` prints, per level above 0, whether its greedy subgoals and its critic's
-best ones follow a maze's corridor towards goals D m further along it (``diagnostics.corridor_subgoals``)
+best ones follow a maze's corridor towards goals D m further along it (``analysis.corridor_subgoals``)
 and stops. ``--waypoints S...`` runs greedy episodes on the task's goal with the top level's (or
 ``--waypoint-level``'s) subgoals replaced by waypoints S m apart along the shortest path (S = 0: its
 own): can the levels below cross the maze when their goals are reachable?
-(``diagnostics.waypoint_reach``), and stops. ``--experience L...`` does the same with the waypoints
-planned over the transitions the run's replay holds (``diagnostics.ExperienceGraph``: no maze map) L m
+(``analysis.waypoint_reach``), and stops. ``--experience L...`` does the same with the waypoints
+planned over the transitions the run's replay holds (``analysis.ExperienceGraph``: no maze map) L m
 ahead, and stops. ``--explore`` (HACx in a maze) prints where pi_e's replay rows end
-along the corridor and what share counts as new now and counted when stored (``diagnostics.explore_rows``), then
-pi_e's subgoals and critic along the corridor (``diagnostics.explore_subgoals``), and stops. ``--rnd-maps`` prints, per RND phase, how the "new"
-region sits against the states visited before the phase (``diagnostics.novelty_coverage``) and stops.
+along the corridor and what share counts as new now and counted when stored (``analysis.explore_rows``), then
+pi_e's subgoals and critic along the corridor (``analysis.explore_subgoals``), and stops. ``--rnd-maps`` prints, per RND phase, how the "new"
+region sits against the states visited before the phase (``analysis.novelty_coverage``) and stops.
 ``--subgoal-q R`` prints, per level above 0, its critic over subgoals within R m of the state by their
-distance (``diagnostics.q_by_distance``: does it rate unreachable subgoals below reachable ones?) and, for
-CHAC, each level's curiosity bonus on its rows (``diagnostics.curiosity_bonus``), and stops.
+distance (``analysis.q_by_distance``: does it rate unreachable subgoals below reachable ones?) and, for
+CHAC, each level's curiosity bonus on its rows (``analysis.curiosity_bonus``), and stops.
 
 Example:
     python recipes/diagnose.py runs/results/ant_four_rooms/hac/seed_0 --distances 1 2 3
@@ -43,16 +43,15 @@ import numpy as np
 
 import torch
 
-from hacx_torchrl.diagnostics import (actor_saturation, attempt_novelty, bootstrap_rows, candidate_search, corridor_subgoals, critic_saturation,
-                                      direction_reach, explore_rows, explore_subgoals, greedy_reach,
-                                      heading_by_position,
-                                      hindsight_goal_stats, path_reach,
-                                      novelty_coverage, q_action_spread, q_by_distance, curiosity_bonus, subgoal_distance,
-                                      subgoal_walls, visited_frontier, waypoint_reach, ExperienceGraph, experience_reach)
-from hacx_torchrl.experiment import open_run
+from hacx_torchrl.analysis import (ExperienceGraph, actor_saturation, attempt_novelty, bootstrap_rows, candidate_search,
+                                   corridor_subgoals, critic_saturation, curiosity_bonus, direction_reach, experience_reach,
+                                   explore_rows, explore_subgoals, greedy_reach, heading_by_position, hindsight_goal_stats,
+                                   novelty_coverage, path_reach, q_action_spread, q_by_distance, subgoal_distance,
+                                   subgoal_walls, visited_frontier, waypoint_reach)
+from hacx_torchrl.experiment import OneLineParser, open_run
 
 if __name__ == "__main__":
-    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p = OneLineParser(description=__doc__.splitlines()[0])
     p.add_argument("run", help="a run folder with config.json and checkpoint/ (read, never written)")
     p.add_argument("--samples", type=int, default=4096, help="replay rows per level (default: 4096)")
     p.add_argument("--distances", type=float, nargs="+", default=[1.0, 2.0, 3.0],

@@ -3,7 +3,7 @@
 LEVY's HAC repository ships trained TF checkpoints (``ant_environments/*/models/``) whose
 networks have our levels' shapes (3 x 64 ReLU, tanh actor, sigmoid critic on [-H, 0]).
 This copies their weights into a :class:`~hacx_torchrl.Hierarchy` and measures, with our
-collector's greedy test mode and ``hacx_torchrl.diagnostics``, what a level that HAC's own
+collector's greedy test mode and ``hacx_torchrl.analysis``, what a level that HAC's own
 code trained does in our env: a check of the env (physics, state layout, projections,
 thresholds) and of the test protocol that does not depend on our training.
 
@@ -19,7 +19,7 @@ Example:
 
 Besides success, it prints the ant's distance per action (docs/envs.md "Point speed"): the
 torso's path over the successful test episodes, and level 0 walking straight in the open
-field (``diagnostics.walking_speed``).
+field (``analysis.walking_speed``).
 
 HAC's end goal is (x, y, z); ours is (x, y). The z input of HAC's top level is folded into
 its first-layer bias at ``--goal-z`` (HAC's test goals: z ~ U[0.45, 0.55]), exact for that z.
@@ -33,7 +33,8 @@ import torch
 
 import hacx_envs
 from hacx_torchrl import GoalEnv, HierarchicalCollector, Hierarchy, HierarchyConfig, level_key
-from hacx_torchrl.diagnostics import actor_saturation, greedy_reach, q_action_spread, walking_speed
+from hacx_torchrl.experiment import OneLineParser
+from hacx_torchrl.analysis import actor_saturation, greedy_reach, q_action_spread, walking_speed
 
 
 def _linears(module: torch.nn.Module) -> list[torch.nn.Linear]:
@@ -63,7 +64,7 @@ def load_hac_weights(agent: Hierarchy, weights: dict, goal_z: float) -> None:
 
 
 if __name__ == "__main__":
-    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p = OneLineParser(description=__doc__.splitlines()[0])
     p.add_argument("weights", help=".npz of a HAC checkpoint (see the module docstring)")
     p.add_argument("--task", default="reacher", choices=["reacher", "four_rooms"])
     p.add_argument("--rooms", default="diagonal", choices=list(hacx_envs.layouts.FOUR_ROOMS_TASKS),

@@ -13,11 +13,11 @@ import argparse
 import glob
 import os
 
-from hacx_torchrl.experiment import check_output_file
+from hacx_torchrl.experiment import OneLineParser, check_output_file
 from hacx_torchrl.figures import plot_learning_curves, plot_rnd_maps
 
 if __name__ == "__main__":
-    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p = OneLineParser(description=__doc__.splitlines()[0])
     p.add_argument("runs", nargs="+", help="run folders (each with log.csv and config.json), or parents of seed_* folders")
     p.add_argument("--out", required=True, help="PNG path of the learning curves")
     p.add_argument("--x", default="episode", choices=["episode", "total_steps"], help="x axis")

@@ -21,10 +21,11 @@ import torch
 
 import hacx_envs
 from hacx_torchrl import GoalEnv, Hierarchy, HierarchyConfig, Trainer, TrainerConfig
-from hacx_torchrl.diagnostics import actor_saturation, greedy_reach, hindsight_goal_stats, q_action_spread
+from hacx_torchrl.experiment import OneLineParser
+from hacx_torchrl.analysis import actor_saturation, greedy_reach, hindsight_goal_stats, q_action_spread
 
 if __name__ == "__main__":
-    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p = OneLineParser(description=__doc__.splitlines()[0])
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--episodes", type=int, default=300, help="training episodes of <= 100 actions (default: 300)")
     p.add_argument("--near", type=float, nargs=2, default=[1.0, 2.0], help="subgoal distance range in m (default: 1 2)")

@@ -7,6 +7,7 @@ Example:
 import argparse
 import os
 
+from hacx_torchrl.experiment import OneLineParser
 from hacx_torchrl.figures import plot_learning_curves
 from hacx_torchrl.results import find_runs, markdown, summary_table
 
@@ -19,7 +20,7 @@ HAC_LOGS = {
 }
 
 if __name__ == "__main__":
-    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p = OneLineParser(description=__doc__.splitlines()[0])
     p.add_argument("root", help="folder of <group>/<method>/seed_<k> run folders")
     p.add_argument("--figures", required=True, help="folder for one PNG per group")
     args = p.parse_args()

@@ -6,11 +6,11 @@ Example:
 
 import argparse
 
-from hacx_torchrl.experiment import check_output_file, open_run
+from hacx_torchrl.experiment import OneLineParser, check_output_file, open_run
 from hacx_torchrl.figures import render_episode
 
 if __name__ == "__main__":
-    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p = OneLineParser(description=__doc__.splitlines()[0])
     p.add_argument("run", help="a run folder with config.json and checkpoint/ (read, never written)")
     p.add_argument("--out", required=True, help="GIF path")
     p.add_argument("--size", type=int, default=240, help="frame size in pixels (default: 240)")

@@ -18,8 +18,8 @@ def _error_line(capsys) -> str:
     err = capsys.readouterr().err
     assert "Traceback" not in err, err
     lines = [ln for ln in err.splitlines() if ln.strip()]
-    assert lines and ": error: " in lines[-1], err  # argparse: the usage line, then one error line
-    return lines[-1]
+    assert len(lines) == 1 and ": error: " in lines[0], err  # one line, no usage block
+    return lines[0]
 
 
 def _exits_2(fn, capsys) -> str:
