@@ -15,7 +15,7 @@ import torch
 from scipy.sparse.csgraph import shortest_path
 
 from hacx_envs import layouts
-from hacx_torchrl.diagnostics import _at_rest, _f32, _path_along, _policy, level_goal_space
+from hacx_torchrl.analysis._common import _at_rest, _f32, _path_along, _policy, level_goal_space
 from hacx_torchrl.experiment import open_run
 
 p = argparse.ArgumentParser()

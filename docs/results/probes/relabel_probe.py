@@ -11,7 +11,7 @@ import argparse, copy
 import numpy as np, torch
 from hacx_envs import layouts
 from hacx_torchrl.experiment import open_run
-from hacx_torchrl.diagnostics import level_goal_space, _policy, _at_rest, _f32, _in_box, _path_along
+from hacx_torchrl.analysis._common import level_goal_space, _policy, _at_rest, _f32, _in_box, _path_along
 
 p = argparse.ArgumentParser()
 p.add_argument("run"); p.add_argument("--p", type=float, default=0.5); p.add_argument("--updates", type=int, default=4000)
