@@ -14,7 +14,7 @@ import os
 import sys
 
 os.environ.setdefault("MUJOCO_GL", "egl")  # headless, before mujoco is imported (the task list)
-from hacx_torchrl.sweep import main  # noqa: E402
+from hacx_torchrl.tools.sweep import main  # noqa: E402
 
 if __name__ == "__main__":
     sys.exit(main(recipes=os.path.dirname(os.path.abspath(__file__))))

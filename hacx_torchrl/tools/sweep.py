@@ -43,7 +43,7 @@ DONE = "DONE"
 SWEEP_FLAGS = ("--walker", "--method", "--seed", "--out", "--resume")
 _GRID_KEYS = {"tasks", "methods", "seeds", "flags", "group"}
 _STOP_GRACE = 10.0  # seconds a recipe gets after SIGINT to exit before SIGKILL
-_ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+_ROOT = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))  # the repository: hacx_torchrl/tools/..
 
 
 @dataclasses.dataclass(frozen=True)

@@ -13,9 +13,9 @@ import time
 import pandas as pd
 import pytest
 
-from hacx_torchrl.sweep import DONE, Trial, latest, main, parse, start_ray, state
+from hacx_torchrl.tools.sweep import DONE, Trial, latest, main, parse, start_ray, state
 
-ROOT = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
+ROOT = os.path.dirname(os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__)))))
 # a few episodes of a 2-level point reacher: seconds per trial
 TINY = ["--levels", "2", "--horizon", "5", "--eval-every", "2", "--test-episodes", "1", "--batch-size", "32",
         "--updates", "2"]
@@ -268,7 +268,7 @@ def test_a_failing_trial_is_reported_and_the_others_finish(tmp_path, ray_session
 
 def test_ray_leaves_torchrl_import_warning_free():
     # ray's bundled libraries must not break torchrl's import (its C++ extension check warns with a UserWarning)
-    code = "import ray, torchrl, hacx_torchrl.sweep; print(ray.__version__)"
+    code = "import ray, torchrl, hacx_torchrl.tools.sweep; print(ray.__version__)"
     out = subprocess.run([sys.executable, "-W", "error::UserWarning", "-c", code], capture_output=True, text=True,
                          timeout=120, cwd=ROOT)
     assert out.returncode == 0 and out.stderr == "", out.stderr[-2000:]
