@@ -9,6 +9,7 @@ from tensordict import TensorDictBase
 from torch import nn
 from torchrl.modules import MLP
 
+from hacx_torchrl import defaults as D
 from hacx_torchrl.flat_adam import FlatAdam
 
 __all__ = ["ForwardModel", "CuriosityReward"]
@@ -58,7 +59,7 @@ class CuriosityReward(nn.Module):
         *,
         hidden: Sequence[int] = (128, 128, 128),
         lr: float = 1e-3,
-        eta: float = 0.5,
+        eta: float = D.CHAC_ETA,
         err_list_size: int = 1_000_000,
     ) -> None:
         super().__init__()

@@ -11,6 +11,8 @@ from tensordict.nn import TensorDictModule
 from torch import nn
 from torchrl.modules import MLP
 
+from hacx_torchrl import defaults as D
+
 __all__ = ["GoalActor", "BoundedCritic", "Level"]
 
 
@@ -94,7 +96,7 @@ class GoalActor(nn.Module):
         goal_dim: int,
         action_low: Sequence[float] | np.ndarray,
         action_high: Sequence[float] | np.ndarray,
-        hidden: Sequence[int] = (64, 64, 64),
+        hidden: Sequence[int] = D.HIDDEN,
         *,
         input_scale: Sequence[float] | np.ndarray | None = None,
         goal_projection: tuple[np.ndarray, np.ndarray] | None = None,
@@ -216,7 +218,7 @@ class BoundedCritic(nn.Module):
         goal_dim: int,
         action_dim: int,
         q_bound: float,
-        hidden: Sequence[int] = (64, 64, 64),
+        hidden: Sequence[int] = D.HIDDEN,
         q_init: float = 0.067,
         output: str = "sigmoid",
         *,
@@ -325,12 +327,12 @@ class Level(nn.Module):
         action_high: Sequence[float] | np.ndarray,
         horizon: int,
         *,
-        hidden: Sequence[int] = (64, 64, 64),
-        noise: float = 0.2,
-        random_action_prob: float = 0.3,
+        hidden: Sequence[int] = D.HIDDEN,
+        noise: float = D.NOISE,
+        random_action_prob: float = D.RANDOM_ACTION_PROB,
         q_bound: float | None = None,
         explore: bool = False,
-        explore_critic: str = "sigmoid",
+        explore_critic: str = D.EXPLORE_CRITIC,
         input_scale: tuple[Sequence[float], Sequence[float], Sequence[float]] | None = None,
         goal_projection: tuple[np.ndarray, np.ndarray] | None = None,
         action_projection: tuple[np.ndarray, np.ndarray] | None = None,

@@ -11,6 +11,8 @@ from tensordict.utils import NestedKey
 from torchrl.objectives import DDPGLoss, ValueEstimators
 from torchrl.objectives.value import TD0Estimator
 
+from hacx_torchrl import defaults as D
+
 __all__ = ["HACLoss"]
 
 
@@ -99,11 +101,11 @@ class HACLoss(DDPGLoss):
         value_network: TensorDictModule,
         *,
         q_bound: float,
-        gamma: float = 0.98,
+        gamma: float = D.GAMMA,
         clip_target: bool = True,
         loss_function: str = "l2",
-        preact_l2: float = 0.0,
-        target_margin: float = 0.0,
+        preact_l2: float = D.PREACT_L2,
+        target_margin: float = D.TARGET_MARGIN,
         imitation: float = 0.0,
     ) -> None:
         if q_bound <= 0:

@@ -146,7 +146,7 @@ class RNDCurriculum(Transform):
             but larger values need more predictor capacity or ``update_steps``
             to fit large visited regions. Default: ``3.0``.
         epsilon (float): novelty threshold, in units of ``code_scale``. Default: ``0.5``.
-        phase_episodes (int): ``N``, episodes per phase. Default: ``10``.
+        phase_episodes (int): ``N``, episodes per phase. Default: ``defaults.RND_PHASE`` (20).
         update_steps (int): Adam steps of the end-of-phase update. Default: ``500``.
         batch_size (int): points per Adam step, drawn with replacement from the store. Default: ``256``.
         lr (float): Adam learning rate. Default: ``1e-3``.
@@ -191,7 +191,7 @@ class RNDCurriculum(Transform):
         fourier_features: int = 64,
         fourier_scale: float = 3.0,
         epsilon: float = D.RND_EPSILON,
-        phase_episodes: int = 10,
+        phase_episodes: int = D.RND_PHASE,
         update_steps: int = D.RND_UPDATE_STEPS,
         batch_size: int = 256,
         lr: float = 1e-3,

@@ -207,7 +207,7 @@ class _Learner:
     """
 
     def __init__(self, actor, critic, *, q_bound: float, gamma: float, lr: float, clip_target: bool,
-                 preact_l2: float = 0.0, target_margin: float = 0.0, imitation: float = 0.0) -> None:
+                 preact_l2: float = D.PREACT_L2, target_margin: float = D.TARGET_MARGIN, imitation: float = 0.0) -> None:
         self.loss = HACLoss(actor, critic, q_bound=q_bound, gamma=gamma, clip_target=clip_target,
                             preact_l2=preact_l2, target_margin=target_margin, imitation=imitation)
         self.actor_opt = FlatAdam(actor.parameters(), lr=lr)

@@ -17,6 +17,7 @@ from typing import Any, Sequence
 import numpy as np
 import torch
 
+from hacx_torchrl import defaults as D
 from hacx_torchrl.rnd import RNDCurriculum
 
 __all__ = ["CountNovelty"]
@@ -32,7 +33,7 @@ class CountNovelty(RNDCurriculum):
         cell (float): cell size in goal-space units. Default: ``1.0`` (the visited-cells metric's).
         threshold (int): a cell is new while it had fewer visits than this at the phase's
             start. Default: ``1``.
-        phase_episodes (int): episodes per phase. Default: ``10`` (the trainer passes the run's).
+        phase_episodes (int): episodes per phase. Default: ``defaults.RND_PHASE`` (20; the trainer passes the run's).
         in_keys, out_keys, seed: as :class:`~hacx_torchrl.rnd.RNDCurriculum`'s.
 
     Examples:
@@ -45,7 +46,7 @@ class CountNovelty(RNDCurriculum):
     """
 
     def __init__(self, *, input_low: Sequence[float], input_high: Sequence[float], cell: float = 1.0,
-                 threshold: int = 1, phase_episodes: int = 10, in_keys=None, out_keys=None,
+                 threshold: int = 1, phase_episodes: int = D.RND_PHASE, in_keys=None, out_keys=None,
                  seed: int | None = None) -> None:
         if not (isinstance(cell, (int, float)) and np.isfinite(cell) and cell > 0):
             raise ValueError(f"CountNovelty: cell must be a finite number > 0, got {cell!r}")
