@@ -26,7 +26,7 @@ import hacx_envs
 from hacx_torchrl.checkpoint import CheckpointError, intact, latest_checkpoint, verify
 from hacx_torchrl.defaults import DOMAIN_DEFAULTS, MAP_RESOLUTION, PREACT_L2, TARGET_MARGIN, WALKER_DEFAULTS
 from hacx_torchrl.goal_env import GoalEnv
-from hacx_torchrl.hierarchy import Hierarchy, preset
+from hacx_torchrl.hierarchy import PRESETS, Hierarchy, preset
 from hacx_torchrl.rnd import RNDCurriculum
 from hacx_torchrl.run_config import ConfigError, RunConfig
 from hacx_torchrl.trainer import Trainer, TrainerConfig
@@ -85,8 +85,9 @@ def build_parser(task: str) -> argparse.ArgumentParser:
     p.add_argument("--learn-threads", type=int, default=TrainerConfig.learn_threads,
                    help=f"threads for the levels' updates (default: {TrainerConfig.learn_threads})")
     p.add_argument("--learn-processes", type=int, default=TrainerConfig.learn_processes,
-                   help="1 or 2: a second process for the levels' updates, the same updates without the GIL "
-                        f"(CPU only; default: {TrainerConfig.learn_processes})")
+                   help="1 or 2: a second process for the levels' updates, the same updates bit for bit, without "
+                        f"the GIL (CPU only; default: {TrainerConfig.learn_processes}; a sweep gives a trial of "
+                        "--cpus-per-trial 2 two)")
     return p
 
 
@@ -380,8 +381,31 @@ def summary(trainer: Trainer) -> str:
     last = ev.iloc[-1] if len(ev) else None
     test = "no test yet" if last is None else (
         f"test success {last['success']:.2f}, closest distance {last['closest_distance']:.2f}")
-    return (f"{trainer.run_dir}: {trainer.episode} episodes, {trainer.total_steps} steps, {test}; "
-            f"files: log.csv, config.json, checkpoint/ in {trainer.run_dir}")
+    files = sorted(f + ("/" if os.path.isdir(os.path.join(trainer.run_dir, f)) else "")
+                   for f in os.listdir(trainer.run_dir) if f != _LOCK and not f.endswith(".tmp"))
+    return f"{trainer.run_dir}: {trainer.episode} episodes, {trainer.total_steps} steps, {test}; files: {', '.join(files)}"
+
+
+def budget_warnings(config: RunConfig, explores: bool) -> list[str]:
+    """What a new user would not notice: a budget in which nothing is learned, or no RND phase ends.
+
+    Examples:
+        >>> cfg = RunConfig(task="reacher", walker="point", episodes=12).resolved()
+        >>> for line in budget_warnings(cfg, explores=True):
+        ...     print(line)
+        warning: --episodes 12 <= --pretrain 25: every episode is pre-training, nothing is learned
+        warning: --episodes 12 < --rnd-phase 20: no RND phase ends, so pi_e's reward never changes and no RND maps are written
+        >>> budget_warnings(RunConfig(task="reacher", walker="point", episodes=100).resolved(), explores=True)
+        []
+    """
+    out = []
+    if config.episodes is not None and config.episodes <= config.pretrain:
+        out.append(f"warning: --episodes {config.episodes} <= --pretrain {config.pretrain}: every episode is "
+                   "pre-training, nothing is learned")
+    if explores and config.episodes is not None and config.episodes < config.rnd_phase:
+        out.append(f"warning: --episodes {config.episodes} < --rnd-phase {config.rnd_phase}: no RND phase ends, "
+                   "so pi_e's reward never changes and no RND maps are written")
+    return out
 
 
 def main(task: str, argv: Sequence[str] | None = None) -> list[str]:
@@ -409,9 +433,12 @@ def main(task: str, argv: Sequence[str] | None = None) -> list[str]:
     if args.plot:
         from hacx_torchrl.figures import plot_learning_curves, plot_rnd_maps
 
-        plot_learning_curves(dirs, os.path.join(args.out, "learning_curves.png"))
+        written = [os.path.join(args.out, "learning_curves.png")]
+        plot_learning_curves(dirs, written[0])
         for run_dir in dirs:
-            plot_rnd_maps(run_dir, os.path.join(run_dir, "rnd_maps.png"))
+            if plot_rnd_maps(run_dir, os.path.join(run_dir, "rnd_maps.png")) is not None:  # None: no phase ended
+                written.append(os.path.join(run_dir, "rnd_maps.png"))
+        print(f"plots: {', '.join(written)}", flush=True)
     return dirs
 
 
@@ -429,6 +456,8 @@ def _train(parser: argparse.ArgumentParser, args: argparse.Namespace, config: Ru
             where = f"at episode {trainer.episode}" if resumed else "from the start (no checkpoint yet)"
             print(f"resumed {run_dir} {where}", file=sys.stderr)
         trainer.logger.write_config()  # first: a folder with anything in it is recognisably a run's
+        for line in budget_warnings(config, PRESETS[config.method]["exploration"] == "top"):
+            print(line, file=sys.stderr)  # after every check: bad input stays one line
         trainer.train()
     except KeyboardInterrupt as e:
         signum = e.args[0] if isinstance(e, _Stopped) else signal.SIGINT

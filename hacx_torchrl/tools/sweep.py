@@ -57,6 +57,9 @@ class Trial:
     group: str
     run_dir: str
     flags: tuple[str, ...] = ()
+    # how the trial runs, not what it learns (not compared with a finished trial's DONE): e.g.
+    # the learner processes that fit its CPUs
+    launch: tuple[str, ...] = ()
 
     @property
     def name(self) -> str:
@@ -76,10 +79,25 @@ class Trial:
         """
         return [python or sys.executable, os.path.join(recipes, f"{self.task}.py"), "--walker", self.walker,
                 "--method", self.method, "--seed", str(self.seed), "--out", self.run_dir,
-                *(["--resume"] if resume else []), "--no-progress", *self.flags]
+                *(["--resume"] if resume else []), "--no-progress", *self.flags, *self.launch]
 
 
-def plan(grids: Iterable[dict], out: str) -> list[Trial]:
+def launch_flags(flags: Sequence[str], cpus_per_trial: float) -> tuple[str, ...]:
+    """``--learn-processes`` for a trial holding ``cpus_per_trial`` CPUs, unless its flags give it.
+
+    The same updates bit for bit either way; a second learner process pays only on a second
+    core of the trial's own (docs/benchmarks.md, "The levels' updates in a second process").
+
+    Examples:
+        >>> launch_flags(["--episodes", "5"], 1.0), launch_flags([], 2.0), launch_flags(["--learn-processes", "1"], 2)
+        (('--learn-processes', '1'), ('--learn-processes', '2'), ())
+    """
+    if any(f == "--learn-processes" or f.startswith("--learn-processes=") for f in flags):
+        return ()
+    return ("--learn-processes", "2" if cpus_per_trial >= 2 else "1")
+
+
+def plan(grids: Iterable[dict], out: str, cpus_per_trial: float = 1.0) -> list[Trial]:
     """The trials of grids (``tasks`` as (walker, task) pairs, ``methods``, ``seeds``, ``flags``, ``group``)."""
     trials = []
     for g in grids:
@@ -88,7 +106,9 @@ def plan(grids: Iterable[dict], out: str) -> list[Trial]:
             for method in g["methods"]:
                 for seed in g["seeds"]:
                     run_dir = os.path.join(out, group, method, f"seed_{seed}")
-                    trials.append(Trial(walker, task, method, seed, group, run_dir, tuple(g.get("flags", ()))))
+                    flags = tuple(g.get("flags", ()))
+                    trials.append(Trial(walker, task, method, seed, group, run_dir, flags,
+                                        launch_flags(flags, cpus_per_trial)))
     return trials
 
 
@@ -556,7 +576,7 @@ def parse(argv: Sequence[str] | None = None, recipes: str | None = None) -> tupl
         _writable(args.out)
     except ValueError as e:
         parser.error(str(e))
-    trials = plan(grids, os.path.abspath(args.out))
+    trials = plan(grids, os.path.abspath(args.out), args.cpus_per_trial)
     seen: dict[str, Trial] = {}
     for t in trials:
         if t.name in seen and seen[t.name] != t:

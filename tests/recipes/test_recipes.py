@@ -523,3 +523,20 @@ def test_hac_checkpoint_reader_on_a_hand_built_tensor_bundle(tmp_path):
     (tmp_path / "bad.data-00000-of-00001").write_bytes(b"")
     with pytest.raises(ValueError, match="not a LevelDB table"):
         mod.read_checkpoint(str(tmp_path / "bad"))
+
+
+def test_a_budget_that_learns_nothing_is_warned_and_the_summary_names_every_file(tmp_path, capsys):
+    from hacx_torchrl import experiment
+
+    out = tmp_path / "run"
+    experiment.main("reacher", ["--walker", "point", "--method", "hacx", "--levels", "2", "--horizon", "3",
+                                "--episodes", "2", "--pretrain", "2", "--test-episodes", "1", "--eval-every", "5",
+                                "--no-progress", "--learn-processes", "1", "--out", str(out), "--plot"])
+    captured = capsys.readouterr()
+    assert "warning: --episodes 2 <= --pretrain 2: every episode is pre-training, nothing is learned" in captured.err
+    assert "warning: --episodes 2 < --rnd-phase 20: no RND phase ends" in captured.err
+    summary, plots = captured.out.strip().splitlines()[-2:]
+    for name in ("checkpoint/", "config.json", "log.csv"):
+        assert name in summary and os.path.exists(out / name.rstrip("/")), summary
+    assert "run.lock" not in summary
+    assert plots == f"plots: {out / 'learning_curves.png'}" and os.path.exists(out / "learning_curves.png")  # no maps
