@@ -138,6 +138,9 @@ class Layout:
         return free
 
 
+MAX_EXTENT = 4000.0  # m: a 4 km maze's 1 m visitation maps hold 16 M cells (the open field is 450 m)
+
+
 def boxes_from_grid(rows: Sequence[str], cell: float, wall: str = "#") -> np.ndarray:
     """Merged wall boxes ``(n, 4)`` of a text grid centred on the origin.
 
@@ -252,6 +255,9 @@ def grid_layout(
         raise ValueError(f"layout grid: cell must be > 0 metres, got {cell}")
     if len(rows) < 3 or len({len(row) for row in rows}) != 1:
         raise ValueError(f"layout grid: needs >= 3 rows of one length, got lengths {[len(row) for row in rows]}")
+    if cell * max(len(rows), len(rows[0])) > MAX_EXTENT:
+        raise ValueError(f"layout grid: the maze spans {cell * max(len(rows), len(rows[0])):g} m; at most "
+                         f"{MAX_EXTENT:g} m (cell * cells), since the trainer keeps a visitation map of 1 m cells")
     cells = np.array([list(row) for row in rows])
     bad = ~np.isin(cells, list(GRID_CHARS))
     if bad.any():

@@ -116,6 +116,8 @@ def configs_from_args(parser: argparse.ArgumentParser, args: argparse.Namespace,
                 given["layout_grid"] = f.read()
         except OSError as e:
             parser.error(f"--layout: cannot read {args.layout}: {e.strerror}")
+        except UnicodeDecodeError:
+            parser.error(f"--layout: {args.layout} is not a text file (UTF-8): a maze is a text grid, docs/envs.md")
     try:
         first = RunConfig(task=task, seed=args.seed[0], **given)
         if args.out is None:

@@ -217,6 +217,7 @@ def test_grid_rows_and_cell_argument_equal_the_header_form():
         ("cell: -1\n#####\n#S.G#\n#####", "cell must be > 0"),
         ("cell: wide\n#####\n#S.G#\n#####", "cell must be a number"),
         ("size: 1\n#####\n#S.G#\n#####", "unknown header 'size'"),
+        ("cell: 1e9\n#####\n#S.G#\n#####", "the maze spans 5e+09 m; at most 4000 m"),
     ],
 )
 def test_bad_grids_are_refused_with_one_line(grid, message):

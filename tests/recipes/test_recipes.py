@@ -460,13 +460,18 @@ def test_point_speed_reaches_the_env_and_the_config(tmp_path):
         ("maze.py", ["--walker", "point"], "the following arguments are required: --layout"),
         ("maze.py", ["--walker", "point", "--layout", "no_such_file.txt"], "--layout: cannot read no_such_file.txt"),
         ("maze.py", ["--walker", "point", "--layout", "BAD"], "no start; mark its cells with 'S'"),
+        ("maze.py", ["--walker", "point", "--layout", "BINARY"], "is not a text file (UTF-8)"),
+        ("maze.py", ["--walker", "point", "--layout", "HUGE"], "the maze spans 3e+09 m; at most 4000 m"),
         ("maze.py", ["--walker", "ant", "--layout", "recipes/mazes/small_maze.txt"], "narrower than twice"),
     ],
 )
 def test_speed_and_layout_bad_input_exit_code_2_and_nothing_written(tmp_path, script, args, message):
     bad = tmp_path / "bad.txt"
     bad.write_text("cell: 1\n#####\n#..G#\n#####\n")
-    args = [str(bad) if a == "BAD" else a for a in args]
+    (tmp_path / "binary.txt").write_bytes(bytes(range(128, 256)))
+    (tmp_path / "huge.txt").write_text("cell: 1e9\n###\n#S#\n#G#\n")
+    files = {"BAD": bad, "BINARY": tmp_path / "binary.txt", "HUGE": tmp_path / "huge.txt"}
+    args = [str(files[a]) if a in files else a for a in args]
     out = run(script, *args, "--out", str(tmp_path / "run"))
     assert out.returncode == 2 and message in out.stderr and len(out.stderr.strip().splitlines()[-1]) > 0
     assert not (tmp_path / "run").exists()
