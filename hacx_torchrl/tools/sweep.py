@@ -181,6 +181,20 @@ def _last_line(path: str, offset: int) -> str:
     return lines[-1] if lines else ""
 
 
+def failure(rc: int, trial: Trial, offset: int = 0) -> str:
+    """Why a trial failed, in one line: its exit code and its output's last line, or the signal that killed it
+    and how far its log got (a killed process's last output line is whatever it printed before, often a
+    warning, not the cause).
+    """
+    if rc > 0:
+        return f"exit code {rc}: {_last_line(trial.log_path, offset)}"
+    progress = latest(trial.run_dir)
+    budget = "" if progress["budget"] is None else f" of {progress['budget']}"
+    last = progress["eval"]
+    test = "" if not last else f", last evaluation at episode {int(last['episode'])}"
+    return f"killed by {signal.Signals(-rc).name} after {progress['episodes']} training episodes{budget}{test}"
+
+
 def run_trial(trial: Trial, recipes: str, report: Callable[[dict], None] | None = None, poll: float = 2.0) -> dict:
     """Run one trial to its end (blocking); returns its result (``status``: done, failed or interrupted).
 
@@ -227,8 +241,7 @@ def run_trial(trial: Trial, recipes: str, report: Callable[[dict], None] | None 
             json.dump({"flags": list(trial.flags), "command": cmd, "finished": time.strftime("%Y-%m-%d %H:%M:%S")}, f)
         result.update(status="done", error="")
     else:
-        why = f"exit code {rc}" if rc > 0 else f"killed by {signal.Signals(-rc).name}"
-        result.update(status="failed", error=f"{why}: {_last_line(trial.log_path, offset)}")
+        result.update(status="failed", error=failure(rc, trial, offset))
     result["progress"] = latest(trial.run_dir)  # read where the trial ran: the driver may not see its folder
     report({**result["progress"], "status": result["status"], "host": host, "error": result["error"]})
     return result

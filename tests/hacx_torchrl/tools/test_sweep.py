@@ -272,3 +272,18 @@ def test_ray_leaves_torchrl_import_warning_free():
     out = subprocess.run([sys.executable, "-W", "error::UserWarning", "-c", code], capture_output=True, text=True,
                          timeout=120, cwd=ROOT)
     assert out.returncode == 0 and out.stderr == "", out.stderr[-2000:]
+
+
+def test_a_killed_trial_is_reported_by_its_signal_and_how_far_its_log_got(tmp_path):
+    from hacx_torchrl.tools.sweep import Trial, failure
+
+    run_dir = tmp_path / "g" / "hac" / "seed_0"
+    run_dir.mkdir(parents=True)
+    (run_dir / "config.json").write_text(json.dumps({"episodes": 10}))
+    (run_dir / "log.csv").write_text("episode,kind,success,closest_distance\n0,eval,0.0,5.0\n0,train,0.0,4.0\n"
+                                     "1,train,0.0,3.0\n2,train,0.0,2.0\n3,eval,0.5,1.0\n")
+    trial = Trial("point", "reacher", "hac", 0, "g", str(run_dir))
+    with open(trial.log_path, "w") as f:  # what a killed recipe's output may end with: not the cause
+        f.write("=== header\nwarnings.warn('resource_tracker: There appear to be 1 leaked semaphore objects')\n")
+    assert failure(-9, trial) == "killed by SIGKILL after 3 training episodes of 10, last evaluation at episode 3"
+    assert failure(2, trial) == "exit code 2: warnings.warn('resource_tracker: There appear to be 1 leaked semaphore objects')"
