@@ -28,12 +28,11 @@ import signal
 import statistics
 import sys
 import tempfile
-import time
 from pathlib import Path
 
 HERE = Path(__file__).resolve()
 sys.path.insert(0, str(HERE.parent))
-from train_throughput import BATCH, Worker, _signal, fill_buffers, run_together  # noqa: E402
+from train_throughput import Worker, _signal, run_together, serve  # noqa: E402
 
 RESULTS = HERE.parent / "results"
 # mode: (workers' seeds, recipe options)
@@ -61,25 +60,7 @@ def worker(seed: int, options: dict) -> None:
                        eval_every=10**6, checkpoint_every=0, collect=options.get("collect", "serial")).resolved()
     trainer = build_run(config, os.path.join(tempfile.mkdtemp(prefix="ant_modes_"), "run"), progress=False,
                         learn_processes=options["learn_processes"])
-    trainer.evaluate = lambda: {"success": 0.0, "closest_distance": 0.0}  # evaluation excluded
-    trainer.save_checkpoint = lambda: None
-    buffers = fill_buffers(trainer, BATCH)
-    trainer.config.episodes = trainer.episode + 2  # warm-up
-    trainer.train()
-    out.write(json.dumps({"ready": [len(rb) for rb in buffers]}) + "\n")
-    for line in sys.stdin:
-        cmd = line.split()
-        if cmd[0] == "quit":
-            break
-        first = trainer.episode
-        trainer.config.episodes = first + int(cmd[1])
-        t0 = time.perf_counter()
-        log = trainer.train()
-        dt = time.perf_counter() - t0
-        rows = log[(log["kind"] == "train") & (log["episode"] >= first)]
-        out.write(json.dumps({"seconds": dt, "collect": rows["collect_time"].tolist(),
-                              "learn": rows["learn_time"].tolist(),
-                              "closest": rows["closest_distance"].round(6).tolist()}) + "\n")
+    serve(trainer, out)  # train_throughput's protocol: the same timing, the same JSON lines
 
 
 class ModeWorker(Worker):

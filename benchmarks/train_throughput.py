@@ -87,6 +87,39 @@ def fill_buffers(trainer, rows: int) -> list:
     return buffers
 
 
+def serve(trainer, out) -> None:
+    """A worker's protocol over a composed run: fill its buffers, warm up, then time ``run N`` commands.
+
+    Evaluation and checkpoints are switched off; each ``run N`` trains N episodes through
+    ``Trainer.train`` and writes one JSON line (seconds, per-episode collect / learn times,
+    closest distances, RND update times) to ``out``.
+    """
+    trainer.evaluate = lambda: {"success": 0.0, "closest_distance": 0.0}  # evaluation excluded
+    trainer.save_checkpoint = lambda: None
+    buffers = fill_buffers(trainer, BATCH)
+    warm = 2
+    trainer.config.episodes = trainer.episode + warm
+    trainer.train()
+    out.write(json.dumps({"ready": [len(rb) for rb in buffers]}) + "\n")
+    for line in sys.stdin:
+        cmd = line.split()
+        if cmd[0] == "quit":
+            break
+        n = int(cmd[1])
+        first = trainer.episode
+        trainer.config.episodes = first + n
+        t0 = time.perf_counter()
+        log = trainer.train()
+        dt = time.perf_counter() - t0
+        rows = log[(log["kind"] == "train") & (log["episode"] >= first)]
+        res = {"seconds": dt, "episodes": n, "steps": int(rows["steps"].sum()),
+               "collect": rows["collect_time"].tolist(), "learn": rows["learn_time"].tolist(),
+               "closest": rows["closest_distance"].round(6).tolist()}
+        if "rnd_update_time" in rows:
+            res["rnd_update"] = rows["rnd_update_time"].dropna().tolist()
+        out.write(json.dumps(res) + "\n")
+
+
 def worker(method: str, seed: int, flags: list[str]) -> None:
     out = os.fdopen(os.dup(1), "w", buffering=1)  # protocol lines only; everything else to stderr
     os.dup2(2, 1)
@@ -112,30 +145,7 @@ def worker(method: str, seed: int, flags: list[str]) -> None:
     else:  # 40fdd22: the namespace itself
         experiment._check(parser, args, "four_rooms")
         trainer = experiment.build_run("four_rooms", args, seed, os.path.join(run_dir, "run"))
-    trainer.evaluate = lambda: {"success": 0.0, "closest_distance": 0.0}  # evaluation excluded
-    trainer.save_checkpoint = lambda: None
-    buffers = fill_buffers(trainer, BATCH)
-    warm = 2
-    trainer.config.episodes = trainer.episode + warm
-    trainer.train()
-    out.write(json.dumps({"ready": [len(rb) for rb in buffers]}) + "\n")
-    for line in sys.stdin:
-        cmd = line.split()
-        if cmd[0] == "quit":
-            break
-        n = int(cmd[1])
-        first = trainer.episode
-        trainer.config.episodes = first + n
-        t0 = time.perf_counter()
-        log = trainer.train()
-        dt = time.perf_counter() - t0
-        rows = log[(log["kind"] == "train") & (log["episode"] >= first)]
-        res = {"seconds": dt, "episodes": n, "steps": int(rows["steps"].sum()),
-               "collect": rows["collect_time"].tolist(), "learn": rows["learn_time"].tolist(),
-               "closest": rows["closest_distance"].round(6).tolist()}
-        if "rnd_update_time" in rows:
-            res["rnd_update"] = rows["rnd_update_time"].dropna().tolist()
-        out.write(json.dumps(res) + "\n")
+    serve(trainer, out)
 
 
 # ----- driver -----
