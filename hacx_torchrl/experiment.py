@@ -84,10 +84,10 @@ def build_parser(task: str) -> argparse.ArgumentParser:
                    help="device of the learning step: networks, optimizers, replay sampling (default: cpu)")
     p.add_argument("--learn-threads", type=int, default=TrainerConfig.learn_threads,
                    help=f"threads for the levels' updates (default: {TrainerConfig.learn_threads})")
-    p.add_argument("--learn-processes", type=int, default=TrainerConfig.learn_processes,
+    p.add_argument("--learn-processes", type=int, default=None,
                    help="1 or 2: a second process for the levels' updates, the same updates bit for bit, without "
-                        f"the GIL (CPU only; default: {TrainerConfig.learn_processes}; a sweep gives a trial of "
-                        "--cpus-per-trial 2 two)")
+                        "the GIL (default: 2 when this process may use at least 2 CPUs (its CPU affinity), --device "
+                        "is cpu and --learn-threads is 1, else 1; a sweep trial gets 2 only with --cpus-per-trial 2)")
     return p
 
 
@@ -139,7 +139,7 @@ def configs_from_args(parser: argparse.ArgumentParser, args: argparse.Namespace,
             parser.error(f"--layout {args.layout}: {e}")
     if args.learn_threads < 1:
         parser.error(f"--learn-threads must be >= 1, got {args.learn_threads}")
-    if args.learn_processes not in (1, 2) or (args.learn_processes == 2 and args.learn_threads > 1):
+    if args.learn_processes not in (None, 1, 2) or (args.learn_processes == 2 and args.learn_threads > 1):
         parser.error(f"--learn-processes must be 1 or 2 (2 only with --learn-threads 1), got {args.learn_processes}")
     try:
         device = torch.device(args.device)
@@ -149,7 +149,15 @@ def configs_from_args(parser: argparse.ArgumentParser, args: argparse.Namespace,
         parser.error(f"--device {args.device}: no CUDA device is available here; use --device cpu")
     if args.learn_processes == 2 and device.type != "cpu":
         parser.error(f"--learn-processes 2 needs --device cpu (shared memory is CPU memory), got {args.device!r}")
+    if args.learn_processes is None:  # bit-identical either way, so not in config.json: a resume may differ
+        args.learn_processes = 2 if device.type == "cpu" and args.learn_threads == 1 and _usable_cpus() >= 2 else 1
     return configs
+
+
+def _usable_cpus() -> int:
+    # the CPUs this process may run on (taskset, cgroup cpusets), not the machine's; Ray does not
+    # pin a trial, so the sweep passes --learn-processes itself (tools.sweep.launch_flags)
+    return len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count() or 1
 
 
 def _saved_config(run_dir: str) -> RunConfig | None:

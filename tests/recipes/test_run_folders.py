@@ -19,6 +19,10 @@ ROOT = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__)
 ARGS = ["--walker", "point", "--method", "hacx", "--levels", "2", "--horizon", "5", "--eval-every", "3",
         "--test-episodes", "1", "--batch-size", "32", "--updates", "2", "--rnd-phase", "2", "--episodes", "10",
         "--checkpoint-every", "2", "--no-progress"]
+# Runs in this process or os.fork'ed copies of it keep one learner process: os.fork skips
+# multiprocessing's after-fork hooks, so a copy's learner would ask the pytest process's torch
+# resource sharer (left by an earlier run) for its tensors (KeyError). Exec'ed runs take the default.
+IN_PROCESS = ["--learn-processes", "1"]
 
 # Runs the reacher recipe; KILL_AT=<call>:<n> SIGKILLs the process at the n-th call of os.replace
 # (the log's and config's atomic rewrites, the checkpoint's renames) or numpy.save (the
@@ -116,7 +120,7 @@ def test_inspecting_a_run_writes_nothing_into_it(folder_digest, tmp_path, monkey
     from hacx_torchrl.experiment import main, rebuild_run
 
     run = tmp_path / "run"
-    main("reacher", [*ARGS, "--episodes", "4", "--out", str(run)])
+    main("reacher", [*ARGS, *IN_PROCESS, "--episodes", "4", "--out", str(run)])
     with open(run / "log.csv", "a") as f:  # a row logged after the last checkpoint, as in a run still training
         f.write("4,train,123\n")
     before = folder_digest(run)
@@ -134,10 +138,10 @@ def test_inspecting_a_run_writes_nothing_into_it(folder_digest, tmp_path, monkey
 
 # ----- faults a user can cause (docs/run_folders.md): each ends in the exact log, or one line and exit != 0 -----
 # A run without a checkpoint until its end, three levels: level 1's loss columns appear at its 4th training row.
-SHORT = [*ARGS, "--episodes", "6"]  # checkpoints at episodes 2, 4, 6
+SHORT = [*ARGS, *IN_PROCESS, "--episodes", "6"]  # checkpoints at episodes 2, 4, 6
 NO_CKPT = ["--walker", "point", "--method", "hac", "--levels", "3", "--horizon", "5", "--pretrain", "0",
            "--test-episodes", "1", "--batch-size", "16", "--updates", "2", "--episodes", "6", "--eval-every", "2",
-           "--checkpoint-every", "50", "--no-progress"]
+           "--checkpoint-every", "50", "--no-progress", *IN_PROCESS]
 
 
 def _forked(argv, err, kill=None, hook=None, wait=True) -> int:
