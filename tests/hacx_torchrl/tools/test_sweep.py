@@ -137,6 +137,26 @@ def test_state_reads_the_run_folder(tmp_path):
     assert state(t) == "resume"
 
 
+def test_a_trial_gets_the_learner_processes_of_its_cpus_and_done_does_not_compare_them(tmp_path):
+    # Ray does not pin a trial to its CPUs: a 1-CPU trial must say 1, or the recipe would see the
+    # machine's CPUs and start a second learner process on a core another trial holds
+    argv = [*BASE, "--out", str(tmp_path / "o"), "--episodes", "5"]
+    for cpus, count in ((None, "1"), ("1", "1"), ("1.5", "1"), ("2", "2")):
+        _, (t,) = parse([*argv, *(["--cpus-per-trial", cpus] if cpus else [])])
+        cmd = t.command("recipes", resume=False)
+        assert cmd[-2:] == ["--learn-processes", count] and cmd.count("--learn-processes") == 1, (cpus, cmd)
+        assert t.flags == ("--episodes", "5")  # the trial's identity, compared with DONE
+    _, (given,) = parse([*argv, "--learn-processes", "2"])  # a grid's own choice is kept, once
+    assert given.command("recipes", resume=False).count("--learn-processes") == 1 and given.launch == ()
+    _, (one,) = parse([*argv, "--cpus-per-trial", "1"])
+    os.makedirs(one.run_dir)
+    with open(os.path.join(one.run_dir, "config.json"), "w") as f:
+        f.write("{}")
+    with open(os.path.join(one.run_dir, DONE), "w") as f:  # finished with 2 CPUs (t), as run_trial records it
+        json.dump({"flags": list(t.flags), "command": t.command("recipes", resume=False)}, f)
+    assert state(one) == "done"  # swept again with 1 CPU per trial: finished, not trained again
+
+
 def test_latest_reads_the_tail_of_a_growing_log(tmp_path):
     (tmp_path / "config.json").write_text(json.dumps({"episodes": 10}))
     (tmp_path / "log.csv").write_text(
