@@ -7,6 +7,7 @@ from hacx_torchrl.collector_process import CollectorProcess
 from hacx_torchrl.goal_env import GoalEnv
 from hacx_torchrl.hierarchy import PRESETS, Hierarchy, HierarchyConfig, preset
 from hacx_torchrl.curiosity import CuriosityReward, ForwardModel
+from hacx_torchrl.extensions import Extension
 from hacx_torchrl.csv_logger import CSVLogger
 from hacx_torchrl.level import BoundedCritic, GoalActor, Level
 from hacx_torchrl.loss import HACLoss
@@ -20,6 +21,7 @@ __all__ = [
     "CSVLogger",
     "CollectorProcess",
     "CuriosityReward",
+    "Extension",
     "ForwardModel",
     "GoalActor",
     "GoalEnv",

@@ -16,7 +16,7 @@ from tensordict import TensorDict, TensorDictBase
 from torchrl.collectors import Collector
 from torchrl.envs.utils import ExplorationType
 
-from hacx_torchrl.frontier import FrontierReturn
+from hacx_torchrl.extensions import Extension
 from hacx_torchrl.goal_env import GoalEnv
 from hacx_torchrl.hierarchy import Hierarchy
 from hacx_torchrl.level import action_box
@@ -146,11 +146,10 @@ class HierarchicalCollector(Collector):
     testing all the way down, and the penalty ``-H`` (no bootstrap) only when the
     level below used all H attempts without reaching the subgoal; uniform random
     actions with probability ``random_action_prob``, otherwise Gaussian noise.
-    HACx: with probability ``tau`` an episode's top level acts with pi_e; with
-    ``explore_return`` its subgoals first route back to a rarely visited cell
-    (:class:`~hacx_torchrl.frontier.FrontierReturn`, this project's option), pi_e acting from
-    where that return ends; with ``goal_return`` too pi_g's training episodes first route to the
-    end goal's cell, once a training episode visited it.
+    HACx: with probability ``tau`` an episode's top level acts with pi_e.
+    ``extensions``: :class:`~hacx_torchrl.extensions.Extension` s whose collector hooks this
+    loop calls (the variants', e.g. :class:`~hacx_torchrl.variants.returns.Returns`); the
+    attributes they read during an episode are the properties below the state methods.
 
     Test mode (``exploration_type=ExplorationType.DETERMINISTIC``, or
     :meth:`evaluate`): greedy everywhere, no transitions, the top level unlimited in
@@ -165,16 +164,11 @@ class HierarchicalCollector(Collector):
       ``"observation"``, ``"goal"``, ``"achieved_goal"`` (the next state projected
       to level i's goal space), ``"reward"``, ``"no_bootstrap"``;
     - ``"episodes"``: one row per episode: ``"success"``, ``"closest_distance"``,
-      ``"steps"``, ``"flips"``, ``"explore"`` (pi_e drove the top level), ``"episode"``; with
-      ``explore_return`` also ``"return_distance"`` (m of planned path to the drawn cell),
-      ``"return_gap"`` (m of it left when pi_e took over: 0 arrived) and ``"return_steps"``
-      (actions it took), NaN / 0 in episodes without a return (``goal_return``: pi_g's the same);
+      ``"steps"``, ``"flips"``, ``"explore"`` (pi_e drove the top level), ``"episode"``, and
+      the columns extensions add (float32 where they are floats);
     - ``"visited"``: one row per state of each episode, the initial one included:
       ``"achieved_goal"`` (end-goal projection) and ``"episode"``;
-    - ``"route"`` (with ``goal_return``, training batches): one row per top-level subgoal that a
-      goal return proposed: ``"observation"`` (the state), ``"goal"`` (the end goal), ``"action"``
-      (the route's subgoal), ``"episode"`` and ``"reached"`` (whether the levels below reached
-      that subgoal): what ``TrainerConfig.route_imitation`` imitates;
+    - whatever entries extensions add (e.g. ``Returns``' ``"route"`` rows);
     - ``("collector", "traj_ids")``: the episode id of every primitive action, so
       torchrl's frame counts (``total_frames``) are primitive actions.
 
@@ -193,7 +187,8 @@ class HierarchicalCollector(Collector):
         >>> collector.shutdown()
     """
 
-    def __init__(self, create_env_fn: Any, policy: Hierarchy | None = None, *, frames_per_batch: int, **kwargs) -> None:
+    def __init__(self, create_env_fn: Any, policy: Hierarchy | None = None, *, frames_per_batch: int,
+                 extensions: list[Extension] = (), **kwargs) -> None:
         if policy is not None and not isinstance(policy, Hierarchy):
             raise TypeError(f"HierarchicalCollector: policy must be a hacx_torchrl.Hierarchy, got {type(policy).__name__}")
         kwargs.setdefault("trust_policy", True)
@@ -217,6 +212,12 @@ class HierarchicalCollector(Collector):
         #: optional ``fn(collector)`` called after every primitive action (rendering, debugging)
         self.on_step = None
         self._setup_levels()
+        self.extensions = list(extensions)
+        for ext in self.extensions:
+            ext.setup(self)
+        hooks = lambda name: [getattr(e, name) for e in self.extensions if Extension.overrides(e, name)]  # noqa: E731
+        self._on_start, self._act_hooks, self._on_attempt = hooks("on_episode_start"), hooks("act"), hooks("on_attempt_end")
+        self._on_action, self._on_end, self._on_batch = hooks("on_action"), hooks("on_episode_end"), hooks("on_batch")
 
     # ----- configuration, precomputed once -----
     def _setup_levels(self) -> None:
@@ -252,18 +253,11 @@ class HierarchicalCollector(Collector):
         obs_dim = spec.state_dim
         self._stores = [_TransitionStore(obs_dim, lvl.goal_dim, lvl.action_dim) for lvl in levels]
         self._seqs = [_Sequence(obs_dim, lvl.goal_dim, lvl.action_dim, lvl.horizon) for lvl in levels]
-        # explore_return: pi_e's episodes first return over the visited cells (HACx, k > 1)
-        self.frontier = None
-        if cfg.explore_return:
-            names = spec.subgoal.names or ()
-            self.frontier = FrontierReturn(cell=cfg.return_cell, lookahead=cfg.explore_return, patience=cfg.return_patience,
-                                           rest_dims=[j for j, n in enumerate(names) if n.startswith("v")],
-                                           shrink=cfg.return_shrink)
-            self._sub_trace = np.empty((self.max_actions + 1, spec.subgoal.dim))
-        self.goal_return = cfg.goal_return  # ... and so do pi_g's, to the goal's cell once visited
-        # a goal return's top-level proposals (state, end goal, subgoal): the batch's "route" rows
-        self._routes = _TransitionStore(obs_dim, levels[-1].goal_dim, levels[-1].action_dim, 64) if cfg.goal_return else None
-        self._route_open = False  # the last route row waits for its attempt's outcome
+
+    def new_store(self, level: int, capacity: int = 1024) -> _TransitionStore:
+        """Growable arrays of level ``level``'s transition rows (``pop_tensordict`` makes a batch entry of them)."""
+        lvl = self.agent.levels[level]
+        return _TransitionStore(self.goal_env.hierarchy_spec.state_dim, lvl.goal_dim, lvl.action_dim, capacity)
 
     @property
     def test_mode(self) -> bool:
@@ -328,21 +322,26 @@ class HierarchicalCollector(Collector):
         sd["rng_state"] = self._rng.bit_generator.state
         sd["episode"] = self._episode
         sd["goal_env"] = self.goal_env.state_dict()
-        if self.frontier is not None:
-            sd["frontier"] = self.frontier.state_dict()
+        for ext in self.extensions:
+            if ext.state_key is not None:
+                sd[ext.state_key] = ext.state_dict()
         return sd
 
     def load_state_dict(self, state_dict: dict, **kwargs) -> None:
         state_dict = dict(state_dict)
         rng_state = state_dict.pop("rng_state", None)
         goal_env = state_dict.pop("goal_env", None)
-        frontier = state_dict.pop("frontier", None)
-        if (frontier is None) != (self.frontier is None):
-            raise ValueError(f"HierarchicalCollector.load_state_dict: explore_return's graph is "
-                             f"{'missing' if frontier is None else 'there'}, and this collector "
-                             f"{'has' if self.frontier is not None else 'has no'} explore_return")
-        if frontier is not None:
-            self.frontier.load_state_dict(frontier)
+        for ext in self.extensions:
+            if ext.state_key is not None:
+                if ext.state_key not in state_dict:
+                    raise ValueError(f"HierarchicalCollector.load_state_dict: no {ext.state_key!r} state for the "
+                                     f"extension {type(ext).__name__}")
+                ext.load_state_dict(state_dict.pop(ext.state_key))
+        own = {*super().state_dict(), "policy_state_dict", "episode"}  # torchrl's keys and ours
+        extra = [k for k in state_dict if k not in own]
+        if extra:
+            raise ValueError(f"HierarchicalCollector.load_state_dict: state {extra} belongs to an extension this "
+                             f"collector does not have")
         self._episode = int(state_dict.pop("episode", self._episode))
         if "policy_state_dict" not in state_dict:
             kwargs["strict"] = False  # our own state_dict leaves the policy to its owner
@@ -351,6 +350,56 @@ class HierarchicalCollector(Collector):
             self._rng.bit_generator.state = rng_state
         if goal_env is not None:
             self.goal_env.load_state_dict(goal_env)
+
+    # ----- what extensions read during an episode (read-only views of the loop's state) -----
+    @property
+    def episode(self) -> int:
+        """The current episode's id."""
+        return self._episode
+
+    @property
+    def test(self) -> bool:
+        """Is the current episode a greedy test episode?"""
+        return self._test
+
+    @property
+    def explore(self) -> bool:
+        """Does pi_e drive the current episode's top level (HACx; never in test episodes)?"""
+        return self._explore
+
+    @property
+    def steps(self) -> int:
+        """Primitive actions taken so far in the current episode."""
+        return self._steps
+
+    @property
+    def trace(self) -> np.ndarray:
+        """End-goal projections of the episode's states so far (``[:steps + 1]`` are valid)."""
+        return self._trace
+
+    @property
+    def end_goal(self) -> np.ndarray:
+        return self._end_goal
+
+    @property
+    def end_in_sub(self) -> np.ndarray | slice | None:
+        """Where the end goal's coordinates sit in the subgoal space (``None``: they do not)."""
+        return self._end_in_sub
+
+    @property
+    def status(self) -> list[bool]:
+        """Per level: is its current goal reached by the last state?"""
+        return self._status
+
+    @property
+    def actors(self) -> list:
+        """The levels' numpy actors of the current batch (pi_g's, bottom first)."""
+        return self._actors
+
+    @property
+    def rng(self) -> np.random.Generator:
+        """The collector's own generator (its draws are part of a run's reproducible stream)."""
+        return self._rng
 
     # ----- the episode loop -----
     def _collect(self, frames: int, test: bool, num_episodes: int | None = None) -> TensorDict:
@@ -368,18 +417,9 @@ class HierarchicalCollector(Collector):
         # one id per primitive action, so that torchrl's frame counts are actions
         traj = torch.cat([torch.full((e["steps"],), e["episode"], dtype=torch.int64) for e in episodes])
         out = {
-            "episodes": TensorDict(
-                {
-                    "success": torch.tensor([e["success"] for e in episodes]),
-                    "closest_distance": torch.tensor([e["closest_distance"] for e in episodes], dtype=torch.float32),
-                    "steps": torch.tensor([e["steps"] for e in episodes]),
-                    "flips": torch.tensor([e["flips"] for e in episodes]),
-                    "explore": torch.tensor([e["explore"] for e in episodes]),
-                    "episode": torch.tensor([e["episode"] for e in episodes]),
-                    **({} if self.frontier is None else {
-                        k: torch.tensor([e[k] for e in episodes], dtype=torch.float32 if k != "return_steps" else None)
-                        for k in ("return_distance", "return_gap", "return_steps")}),
-                },
+            "episodes": TensorDict(  # floats as float32, others (bool, int) as they are
+                {k: torch.tensor(v, dtype=torch.float32 if isinstance(v[0], float) else None)
+                 for k, v in ((k, [e[k] for e in episodes]) for k in episodes[0])},
                 batch_size=[len(episodes)],
             ),
             "visited": TensorDict(
@@ -391,10 +431,8 @@ class HierarchicalCollector(Collector):
         if not test:
             for i, store in enumerate(self._stores):
                 out[level_key(i)] = store.pop_tensordict(i)
-            if self._routes is not None:
-                route = self._routes.pop_tensordict(self.k - 1)
-                route["reached"] = route["next", "no_bootstrap"].squeeze(-1)  # its column: set after each attempt
-                out["route"] = route.select("observation", "goal", "action", "episode", "reached")
+        for hook in self._on_batch:
+            hook(self, out, test)
         out = TensorDict(out, batch_size=[])
         if self.worker_idx is not None:
             # In a worker process: one storage instead of ~50 tensors, each of which would
@@ -419,20 +457,8 @@ class HierarchicalCollector(Collector):
         self._trace = np.empty((self.max_actions + 1, self._end_goal.shape[0]))
         self._trace[0] = self.proj_end(state)
         self._closest = float(np.linalg.norm(self._trace[0] - self._end_goal))
-        frontier = self.frontier
-        self._returning = self._route_open = False
-        if frontier is not None:
-            self._sub_trace[0] = self.proj_sub(state)
-            self._return = [np.nan, np.nan, 0]  # return_distance, return_gap, return_steps
-            if self._explore and len(frontier):  # (never in test episodes)
-                self._return[0] = frontier.plan(self._trace[0], self._rng)
-            elif self.goal_return and not test and (goal := frontier.visited_cell(self._end_goal)) is not None:
-                final = None  # pi_g: to the goal's cell, the end goal itself the last subgoal
-                if self._end_in_sub is not None:
-                    final = frontier.rest(goal)
-                    final[self._end_in_sub] = self._end_goal
-                self._return[0] = frontier.plan(self._trace[0], self._rng, target=goal, final=final)
-            self._returning = self._return[0] > 0
+        for hook in self._on_start:
+            hook(self, state)
         self._run_level(k - 1, state, subgoal_test=False)
         n = self._steps + 1
         stats = dict(
@@ -443,35 +469,17 @@ class HierarchicalCollector(Collector):
             explore=self._explore,
             episode=self._episode,
         )
-        if frontier is not None:
-            if self._returning:  # the episode ended on the way
-                self._end_return()
-            stats.update(zip(("return_distance", "return_gap", "return_steps"), self._return))
-            if not test:
-                frontier.record(self._trace[:n], self._sub_trace[:n])
+        for hook in self._on_end:
+            hook(self, stats)
         trace = (self._trace[:n].copy(), np.full(n, self._episode, dtype=np.int64))
         self._episode += 1
         return stats, trace
 
-    def _end_return(self) -> None:
-        self._returning = False
-        self._return[1:] = [self.frontier.remaining, self._steps]
-
     def _act(self, i: int, state: np.ndarray, goal: np.ndarray, subgoal_test: bool) -> tuple[np.ndarray, bool]:
-        if self._returning and i == self.k - 1:
-            subgoal = self.frontier.subgoal(self._trace[self._steps], self._steps)
-            if subgoal is not None:  # on the way back: the route's subgoal, untested, no noise
-                box = action_box(state, self.low[i], self.high[i], self.box[i])
-                subgoal = np.clip(subgoal, *box)
-                if not self._explore:  # a goal return's proposal (trainer's route_imitation)
-                    self._routes.add(state, goal, subgoal, state, goal, 0.0, False, _HA, self._episode)
-                    self._route_open = True  # "reached" is known after the attempt (_run_level)
-                return subgoal, False
-            self._end_return()
-        elif self._returning and not self.frontier.final_stretch:
-            # the levels below follow the return greedily: its exploration is pi_e's, after; on a goal
-            # return's last stretch they explore as in training (greedy, level 0 can stall at the goal)
-            return self._actors[i](state, goal), False
+        for hook in self._act_hooks:  # an extension's action replaces the rule below
+            out = hook(self, i, state, goal)
+            if out is not None:
+                return out
         if self._explore and i == self.k - 1:
             actor, goal = self._explorer, None  # pi_e(s): no goal input
         else:
@@ -503,8 +511,8 @@ class HierarchicalCollector(Collector):
         if k > 1:
             # all lower levels' goals live in the subgoal space: one vectorised test
             ps = self.proj_sub(state)
-            if self.frontier is not None and not self._test:
-                self._sub_trace[self._steps] = ps
+            for hook in self._on_action:
+                hook(self, ps)
             ok = (np.abs(self._subgoals - ps) <= self.threshold[0]).all(axis=1).tolist()
             status[: k - 1] = ok
             if not top_ok and True in ok:
@@ -533,9 +541,8 @@ class HierarchicalCollector(Collector):
                 self._subgoals[i - 1] = action
                 start = self._steps
                 next_state = self._run_level(i - 1, state, next_test)
-                if self._route_open and top:  # did the levels below reach the route's subgoal?
-                    self._routes.no_bootstrap[self._routes.n - 1] = self._status[i - 1]
-                    self._route_open = False
+                for hook in self._on_attempt:
+                    hook(self, i)
             else:
                 next_state = self._step(action)
             attempts += 1

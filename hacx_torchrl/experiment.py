@@ -23,21 +23,20 @@ from typing import Sequence
 import torch
 
 import hacx_envs
-from hacx_torchrl.checkpoint import CheckpointError, intact, latest_checkpoint, verify
+from hacx_torchrl.checkpoint import RESUMABLE_FIELDS, CheckpointError, intact, latest_checkpoint, verify
 from hacx_torchrl.defaults import DOMAIN_DEFAULTS, MAP_RESOLUTION, PREACT_L2, TARGET_MARGIN, WALKER_DEFAULTS
 from hacx_torchrl.goal_env import GoalEnv
 from hacx_torchrl.hierarchy import PRESETS, Hierarchy, preset
 from hacx_torchrl.rnd import RNDCurriculum
 from hacx_torchrl.run_config import ConfigError, RunConfig
 from hacx_torchrl.trainer import Trainer, TrainerConfig
-from hacx_torchrl.variants import CountNovelty
+from hacx_torchrl.variants import CountNovelty, Returns, RouteImitation
 
 __all__ = ["DOMAIN_DEFAULTS", "OneLineParser", "WALKER_DEFAULTS", "build_parser", "build_run", "check_output_file", "configs_from_args",
            "main", "open_run", "rebuild_run"]
 
 _EXPLORATION_FIELDS = ("noise", "random_action_prob", "pretrain", "preact_l2", "target_margin")
-# may change when a run is resumed (a longer budget, other evaluations); every other field may not
-_RESUMABLE_FIELDS = ("episodes", "steps", "eval_every", "test_episodes", "checkpoint_every", "layout")  # layout: a path
+_RESUMABLE_FIELDS = RESUMABLE_FIELDS  # may change when a run is resumed; the checkpoint compares the others too
 _LOCK = "run.lock"  # flock'ed by the run writing the folder, for its whole life (released when it dies)
 _OWN_FILES = ("config.json.tmp", _LOCK)  # what a run killed before its config.json leaves
 # the folders of a run (checked for links, as the run folder's own entries are)
@@ -192,14 +191,12 @@ def build_run(config: RunConfig, run_dir: str, *, progress: bool = True, device:
         horizon = [config.horizon] * (config.levels - 1) + [config.top_horizon]
     overrides = {"tau": config.tau, "explore_critic": config.explore_critic, "input_scale": config.input_scale,
                  "goal_input": config.goal_input, "subgoal_range": config.subgoal_range,
-                 "penalty_goals": config.penalty_goals,
-                 "explore_return": config.explore_return, "goal_return": config.goal_return == "on",
-                 "return_patience": config.return_patience, "return_shrink": config.return_shrink == "on"}
+                 "penalty_goals": config.penalty_goals}
     if config.noise is not None:
         overrides["noise"] = config.noise[0] if len(config.noise) == 1 else list(config.noise)
     if config.random_action_prob is not None:
         overrides["random_action_prob"] = config.random_action_prob
-    hierarchy = Hierarchy(preset(config.method, levels=config.levels, horizon=horizon, **overrides), env.hierarchy_spec)
+    hierarchy = Hierarchy(preset(config.preset, levels=config.levels, horizon=horizon, **overrides), env.hierarchy_spec)
     rnd = None
     if hierarchy.config.explores:
         eg = env.hierarchy_spec.end_goal
@@ -217,10 +214,21 @@ def build_run(config: RunConfig, run_dir: str, *, progress: bool = True, device:
         explore_reward=config.explore_reward, collect=config.collect,
         preact_l2=PREACT_L2 if config.preact_l2 is None else config.preact_l2,
         target_margin=TARGET_MARGIN if config.target_margin is None else config.target_margin,
-        route_imitation=config.route_imitation,
-        route_rows=config.route_rows,
     )
-    return Trainer(env, hierarchy, cfg, run_dir=run_dir, rnd=rnd, run_config=config.to_dict())
+    return Trainer(env, hierarchy, cfg, run_dir=run_dir, rnd=rnd, run_config=config.to_dict(),
+                   extensions=variants(config, hierarchy))
+
+
+def variants(config: RunConfig, hierarchy: Hierarchy) -> list:
+    """The extensions a run's settings attach to the core (``hacx_torchrl.variants``)."""
+    out = []
+    if config.explore_return:  # pi_e's returns where there is pi_e; without it, the goal return's graph only
+        out.append(Returns(lookahead=config.explore_return, patience=config.return_patience,
+                           shrink=config.return_shrink == "on", explore=hierarchy.config.explores,
+                           goal=config.goal_return == "on"))
+    if config.route_imitation:
+        out.append(RouteImitation(weight=config.route_imitation, rows=config.route_rows))
+    return out
 
 
 def rebuild_run(run_dir: str) -> Trainer:
@@ -466,7 +474,7 @@ def _train(parser: argparse.ArgumentParser, args: argparse.Namespace, config: Ru
             where = f"at episode {trainer.episode}" if resumed else "from the start (no checkpoint yet)"
             print(f"resumed {run_dir} {where}", file=sys.stderr)
         trainer.logger.write_config()  # first: a folder with anything in it is recognisably a run's
-        for line in budget_warnings(config, PRESETS[config.method]["exploration"] == "top"):
+        for line in budget_warnings(config, PRESETS[config.preset]["exploration"] == "top"):
             print(line, file=sys.stderr)  # after every check: bad input stays one line
         trainer.train()
     except KeyboardInterrupt as e:

@@ -41,21 +41,6 @@ class HierarchyConfig:
             that level, trained on the RND reward; only the top level may carry it) or
             ``"curiosity"`` (CHAC: a forward model whose error is an intrinsic reward).
         tau: probability that an episode's top level acts with pi_e (HACx: 0.6).
-        explore_return: ``L`` m (0: off, the paper's): pi_e's episodes first return to a visited
-            cell drawn with Go-Explore's count weight, the top level proposing subgoals ``L`` m
-            of path ahead over the visited cells' graph, and pi_e acts from where that ends
-            (:class:`~hacx_torchrl.frontier.FrontierReturn`; this project's option). Without pi_e
-            (HAC, CHAC) it only builds that graph and sets ``goal_return``'s lookahead.
-        return_cell: cell size (m) of that graph.
-        return_patience: actions without a cell of planned path gained after which the return
-            gives up and pi_e acts.
-        return_shrink: the return's next subgoal lies half as far ahead after an attempt that
-            gained less than a cell (down to ``return_cell``), ``explore_return`` m again after one
-            that gained.
-        goal_return: with ``explore_return``, pi_g's training episodes too first route over that
-            graph to the end goal's cell once one was visited, the end goal itself the last
-            subgoal, the levels below exploring on that last stretch (test episodes never route;
-            this project's option).
         explore_critic: pi_e's critic output, ``"sigmoid"`` (HAC's, the default) or
             ``"linear"`` (:class:`~hacx_torchrl.level.BoundedCritic`; this project's option).
         input_scale: the networks' inputs, ``"raw"`` (HAC's), ``"bounds"`` (coordinates
@@ -95,11 +80,6 @@ class HierarchyConfig:
     num_replay_goals: int = D.NUM_REPLAY_GOALS
     exploration: ExplorationKind | Sequence[ExplorationKind] = "none"
     tau: float = D.TAU
-    explore_return: float = D.EXPLORE_RETURN
-    return_cell: float = D.RETURN_CELL
-    return_patience: int = D.RETURN_PATIENCE
-    return_shrink: bool = D.RETURN_SHRINK
-    goal_return: bool = D.GOAL_RETURN
     explore_critic: str = D.EXPLORE_CRITIC
     input_scale: str = D.INPUT_SCALE
     goal_input: str = D.GOAL_INPUT
@@ -135,23 +115,6 @@ class HierarchyConfig:
         kinds = self.per_level("exploration")
         if "rnd" in kinds[:-1]:
             raise ValueError("HierarchyConfig.exploration: 'rnd' (pi_e) is supported on the top level only")
-        for name in ("explore_return", "return_cell"):
-            v = getattr(self, name)
-            if not _is_real(v) or not math.isfinite(v) or v < 0 or (name == "return_cell" and v == 0):
-                raise ValueError(f"HierarchyConfig.{name} must be a finite number {'> 0' if name == 'return_cell' else '>= 0'}"
-                                 f", got {v!r}")
-        if not _is_int(self.return_patience) or self.return_patience < 1:
-            raise ValueError(f"HierarchyConfig.return_patience must be an int >= 1 (actions), got {self.return_patience!r}")
-        if self.explore_return and (self.levels < 2 or (kinds[-1] != "rnd" and not self.goal_return)):
-            raise ValueError(f"HierarchyConfig.explore_return applies to a hierarchy (levels > 1) with pi_e on its top "
-                             f"level (exploration 'rnd') or with goal_return, got {kinds} ({self.levels} levels), "
-                             f"goal_return {self.goal_return!r}")
-        if not isinstance(self.return_shrink, bool) or (self.return_shrink and not self.explore_return):
-            raise ValueError(f"HierarchyConfig.return_shrink must be a bool, True only with explore_return > 0 (the "
-                             f"return it shapes), got {self.return_shrink!r} with explore_return {self.explore_return!r}")
-        if not isinstance(self.goal_return, bool) or (self.goal_return and not self.explore_return):
-            raise ValueError(f"HierarchyConfig.goal_return must be a bool, True only with explore_return > 0 (the "
-                             f"graph it routes over), got {self.goal_return!r} with explore_return {self.explore_return!r}")
         if self.explore_critic not in D.EXPLORE_CRITICS:
             raise ValueError(f"HierarchyConfig.explore_critic: allowed values are {D.EXPLORE_CRITICS}, "
                              f"got {self.explore_critic!r}")

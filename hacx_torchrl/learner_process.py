@@ -34,8 +34,8 @@ _FREE, _HERE, _THERE = 0, 1, 2  # who claimed a job
 class LearnerProcess:
     """Runs some of a learning step's jobs in a forked process, the rest in the caller's.
 
-    ``run(name, rows, imitate)`` is one job: a learner's updates on its gathered ``rows``
-    (and demonstration rows ``imitate``, or ``None``), returning its metrics. It runs in
+    ``run(name, rows, extra)`` is one job: a learner's updates on its gathered ``rows``
+    (and rows ``extra`` for an extra actor term, or ``None``), returning its metrics. It runs in
     both processes against the same memory, so everything a job changes must be in
     ``share``: modules (their parameters and buffers) and :class:`FlatAdam` optimizers,
     which are moved into shared memory here, in place, before the fork.
@@ -48,7 +48,7 @@ class LearnerProcess:
 
     Examples:
         >>> net = torch.nn.Linear(2, 1)
-        >>> def run(name, rows, imitate):
+        >>> def run(name, rows, extra):
         ...     with torch.no_grad():
         ...         net.bias.add_(rows.get("x").sum())
         ...     return {name: net.bias.item()}
@@ -84,7 +84,7 @@ class LearnerProcess:
         self._proc.start()
         child.close()
         self._stage: dict[str, dict] = {}  # name -> {key: shared tensor}, grown as batches grow
-        self._jobs: dict[int, tuple] = {}  # this step's submitted jobs: j -> (name, rows, imitate rows)
+        self._jobs: dict[int, tuple] = {}  # this step's submitted jobs: j -> (name, rows, extra rows)
 
     def valid(self) -> bool:
         """Is the shared state still the one the process sees (nothing replaced since the fork)?"""
@@ -99,9 +99,9 @@ class LearnerProcess:
             raise ValueError(f"LearnerProcess.begin: at most {len(self._claims)} jobs, got {jobs}")
         self._claims[:] = bytes(len(self._claims))  # the process is idle: every reply of the last step was read
 
-    def submit(self, j: int, name: str, rows: TensorDictBase, imitate: TensorDictBase | None = None) -> None:
-        """Stage job ``j`` (``run(name, rows, imitate)``) and let the process try to claim it."""
-        sizes = [self._put(name, rows)] + ([self._put(name + "/imitate", imitate)] if imitate is not None else [])
+    def submit(self, j: int, name: str, rows: TensorDictBase, extra: TensorDictBase | None = None) -> None:
+        """Stage job ``j`` (``run(name, rows, extra)``) and let the process try to claim it."""
+        sizes = [self._put(name, rows)] + ([self._put(name + "/extra", extra)] if extra is not None else [])
         self._jobs[j] = (name, *sizes)
         self._conn.send(("run", j, name, *sizes))
 
@@ -119,9 +119,9 @@ class LearnerProcess:
         return n
 
     def staged(self, j: int) -> tuple[TensorDictBase, TensorDictBase | None]:
-        """Job ``j``'s ``(rows, imitate)`` as submitted (views of the staging buffers)."""
+        """Job ``j``'s ``(rows, extra)`` as submitted (views of the staging buffers)."""
         name, *sizes = self._jobs[j]
-        out = [_view(self._stage[n], size) for n, size in zip((name, name + "/imitate"), sizes)]
+        out = [_view(self._stage[n], size) for n, size in zip((name, name + "/extra"), sizes)]
         return out[0], (out[1] if len(out) > 1 else None)
 
     def claim(self, j: int) -> bool:
@@ -191,7 +191,7 @@ def _serve(run, shared, claims, conn, caller_end) -> None:
             reply = ("skipped", j, None)
         else:
             try:
-                rows = [_view(stage[n], size) for n, size in zip((name, name + "/imitate"), sizes)]
+                rows = [_view(stage[n], size) for n, size in zip((name, name + "/extra"), sizes)]
                 reply = ("ok", j, run(name, rows[0], rows[1] if len(rows) > 1 else None))
                 if not all(obj._flat is ref for obj, ref in shared if isinstance(obj, FlatAdam)):
                     raise RuntimeError("an optimizer's state left shared memory (its step fell back to Adam's own)")

@@ -58,10 +58,11 @@ class HACLoss(DDPGLoss):
             ``[-(1 - m) * q_bound, 0]`` (HAC: 0). A sigmoid critic regressed to exactly
             ``-q_bound`` drives its logit without bound; with a margin it stops at
             ``ln((1 - m) / m)`` (4.6 for 0.01). Ignored with ``clip_target=False``.
-        imitation: weight ``w`` of a behaviour-cloning term (HAC: 0, none): :meth:`loss_imitation`
-            of demonstration rows (observation, goal, action; their own batch, so not part of the
-            loss's tensordict) is ``w * mean(|actor(s, g) - a|^2)``, added to the actor's loss by
-            the learner (``TrainerConfig.route_imitation``: the goal returns' subgoals).
+
+    A variant's actor term is a subclass (a variant is its own loss class, as torchrl's
+    ``TD3BCLoss`` beside ``TD3Loss``): it overrides :meth:`extra_actor_loss`, which the learner
+    adds to the actor's loss on rows of their own (:attr:`extra_keys`), e.g.
+    :class:`~hacx_torchrl.variants.route_imitation.RouteImitationLoss`.
 
     Examples:
         >>> import torch
@@ -106,7 +107,6 @@ class HACLoss(DDPGLoss):
         loss_function: str = "l2",
         preact_l2: float = D.PREACT_L2,
         target_margin: float = D.TARGET_MARGIN,
-        imitation: float = 0.0,
     ) -> None:
         if q_bound <= 0:
             raise ValueError(f"HACLoss: q_bound must be > 0, got {q_bound}")
@@ -114,8 +114,6 @@ class HACLoss(DDPGLoss):
             raise ValueError(f"HACLoss: preact_l2 must be >= 0, got {preact_l2}")
         if not 0 <= target_margin < 1:
             raise ValueError(f"HACLoss: target_margin must be in [0, 1), got {target_margin}")
-        if not imitation >= 0:
-            raise ValueError(f"HACLoss: imitation must be >= 0, got {imitation}")
         if not 0 <= gamma <= 1:
             raise ValueError(f"HACLoss: gamma must be in [0, 1], got {gamma}")
         self.q_bound, self.clip_target = float(q_bound), bool(clip_target)
@@ -128,24 +126,15 @@ class HACLoss(DDPGLoss):
             delay_value=False,
         )
         self.preact_l2 = float(preact_l2)
-        self.imitation = float(imitation)
         self.make_value_estimator(ValueEstimators.TD0, gamma=gamma)
 
-    @staticmethod
-    def imitation_penalty(action: torch.Tensor, target: torch.Tensor) -> torch.Tensor:
-        """The behaviour-cloning penalty of a batch: ``mean(|action - target|^2)`` (summed over dimensions)."""
-        return (action - target).pow(2).sum(-1).mean()
+    #: keys of the rows :meth:`extra_actor_loss` reads, in its arguments' order (none: HAC's)
+    extra_keys: tuple[str, ...] = ()
 
-    def loss_imitation(self, rows: TensorDictBase) -> torch.Tensor:
-        """``imitation * imitation_penalty(actor(rows), rows[action])`` for demonstration rows keyed
-        like the loss's batch (the actor's ``in_keys``, its ``out_keys[0]`` the demonstrated
-        action), with gradients into the actor only."""
-        key = self.actor_network.out_keys[0]
-        td = rows.select(*self.actor_in_keys, key, strict=False).detach()
-        target = td.get(key)
-        with self.actor_network_params.to_module(self.actor_network):
-            action = self.actor_network(td.exclude(key)).get(key)
-        return self.imitation * self.imitation_penalty(action, target)
+    def extra_actor_loss(self, actor, *rows: torch.Tensor) -> torch.Tensor:
+        """A variant's term added to the actor's loss, from ``actor`` (the actor's module) and the
+        :attr:`extra_keys` tensors of rows of its own; HAC has none."""
+        raise NotImplementedError(f"{type(self).__name__} has no extra actor term (extra_keys is empty)")
 
     @staticmethod
     def preact_penalty(z: torch.Tensor) -> torch.Tensor:
@@ -165,6 +154,7 @@ class HACLoss(DDPGLoss):
         if value_type not in (None, ValueEstimators.TD0):
             raise ValueError(f"HACLoss: only ValueEstimators.TD0 is supported, got {value_type}")
         gamma = hyperparams.pop("gamma", 0.98)
+        self._gamma = float(gamma)  # as given: the estimator keeps it as a float32 tensor
         low, high = self.target_bounds
         self._value_estimator = _ClippedTD0Estimator(
             low=low, high=high, gamma=gamma, value_network=self.actor_critic, **hyperparams
@@ -186,7 +176,8 @@ class HACLoss(DDPGLoss):
 
     @property
     def gamma(self) -> float:
-        return float(self._value_estimator.gamma)
+        """The discount as given (the learner's fast path computes its targets with it)."""
+        return self._gamma
 
     @torch.no_grad()
     def target(self, tensordict) -> torch.Tensor:

@@ -15,7 +15,7 @@ from typing import Any
 from hacx_torchrl import defaults as D
 from hacx_torchrl.hierarchy import PRESETS
 
-__all__ = ["REMOVED", "ConfigError", "RunConfig"]
+__all__ = ["METHODS", "REMOVED", "ConfigError", "RunConfig"]
 
 _SEED_MAX = 2**32 - 1  # numpy's legacy RandomState (dm_control's task.random) takes seeds below 2**32
 FOUR_ROOMS_TASKS = ("diagonal", "random")  # hacx_envs.layouts.FOUR_ROOMS_TASKS (no env import here)
@@ -48,6 +48,15 @@ REMOVED: dict[str, tuple[tuple, str]] = {
 }
 
 
+# Named methods: a preset (hacx_torchrl.hierarchy.PRESETS) plus the settings of the variants it carries
+# (docs/algorithm.md, "Variants"). "hacx-return" is the return method that reached the slow-point spiral's
+# goal on 5 of 5 seeds (docs/results.md, "The return method's ablation": each part is needed there).
+METHODS: dict[str, tuple[str, dict[str, Any]]] = {
+    "hacx-return": ("hacx", {"explore_return": 10.0, "goal_return": "on", "return_shrink": "on",
+                             "return_patience": 2500, "route_imitation": 100.0, "route_rows": "reached"}),
+}
+
+
 def _field(default: Any, help: str, **meta) -> Any:
     return dataclasses.field(default=default, metadata={"help": help, **meta})
 
@@ -74,7 +83,10 @@ class RunConfig:
     """
 
     task: str = _field(None, "domain", choices=tuple(D.DOMAIN_DEFAULTS), cli=False)
-    method: str = _field("hacx", "algorithm preset", choices=tuple(sorted(PRESETS)))
+    method: str = _field("hacx", "algorithm: a preset, or a named method (a preset with its variants' settings: "
+                         + "; ".join(f"{m} = {p} + " + " ".join(f"--{k.replace('_', '-')} {v}" for k, v in kw.items())
+                                     for m, (p, kw) in METHODS.items()) + ")",
+                         choices=(*sorted(PRESETS), *sorted(METHODS)))
     walker: str = _field("ant", "robot", choices=("ant", "point"))
     seed: int = _field(0, "seed of torch, numpy, the env and the collector", low=0, high=_SEED_MAX, cli=False)
     levels: int | None = _field(None, f"number of levels (default: {D.PAPER_LEVELS}, the paper's; rnd: 1)", low=1)
@@ -192,9 +204,15 @@ class RunConfig:
             raise ConfigError("layout", f"a grid is needed for the maze task and only there (task {self.task})")
         if self.rooms is not None and self.task != "four_rooms":
             raise ConfigError("rooms", f"applies to four_rooms only, got {self.rooms!r} for {self.task}")
-        if self.method == "rnd" and self.levels is not None and self.levels != 1:
+        if self.method in METHODS:  # its settings, or their defaults (resolved() fills those in)
+            defaults = {f.name: f.default for f in dataclasses.fields(self)}
+            for name, value in METHODS[self.method][1].items():
+                if getattr(self, name) not in (value, defaults[name]):
+                    raise ConfigError(name, f"is {value} in --method {self.method}, got {getattr(self, name)} (vary it "
+                                            f"with --method {self.preset} and the method's other settings)")
+        if self.preset == "rnd" and self.levels is not None and self.levels != 1:
             raise ConfigError("levels", f"must be 1 for --method rnd (the flat baseline), got {self.levels}")
-        levels = self.levels if self.levels is not None else (1 if self.method == "rnd" else D.PAPER_LEVELS)
+        levels = self.levels if self.levels is not None else (1 if self.preset == "rnd" else D.PAPER_LEVELS)
         if self.noise is not None and (
             len(self.noise) not in (1, levels) or not all(math.isfinite(x) and x >= 0 for x in self.noise)
         ):
@@ -207,27 +225,35 @@ class RunConfig:
         ):
             raise ConfigError("subgoal_range", f"needs {levels - 1} values (levels 1 to {levels - 1}) > 0 (finite), "
                                                f"got {list(self.subgoal_range)}")
-        if self.explore_return and (levels == 1 or (PRESETS[self.method].get("exploration") != "top"
+        if self.explore_return and (levels == 1 or (PRESETS[self.preset].get("exploration") != "top"
                                                      and self.goal_return != "on")):
             raise ConfigError("explore_return", f"applies to --method hacx (pi_e above other levels) or, with "
                                                 f"--goal-return on, to any hierarchy; got --method {self.method} "
                                                 f"with {levels} level(s)")
-        if not self.explore_return:
+        if not self.explore_return and self.method not in METHODS:
             defaults = {f.name: f.default for f in dataclasses.fields(self)}
             for name in ("return_patience", "return_shrink"):
                 if getattr(self, name) != defaults[name]:
                     raise ConfigError(name, "applies with --explore-return > 0 only")
-        if self.novelty != D.NOVELTY and PRESETS[self.method].get("exploration") != "top":
+        if self.novelty != D.NOVELTY and PRESETS[self.preset].get("exploration") != "top":
             raise ConfigError("novelty", f"applies to methods with pi_e (hacx, rnd), got --method {self.method}")
+        if (self.explore_return or self.method in METHODS) and self.collect != "serial":
+            raise ConfigError("explore_return" if self.explore_return else "method",
+                              f"needs --collect serial (the graph of visited cells lives in the collector), got "
+                              f"--collect {self.collect}")
+        if self.method in METHODS:
+            return  # the settings' own pairings below hold once resolved() filled the method's in
         if self.goal_return == "on" and not self.explore_return:
             raise ConfigError("goal_return", "on needs --explore-return > 0 (the graph of visited cells it routes over)")
         if self.route_imitation and self.goal_return != "on":
             raise ConfigError("route_imitation", "> 0 needs --goal-return on (the routes it imitates)")
         if self.route_rows != D.ROUTE_ROWS and not self.route_imitation:
             raise ConfigError("route_rows", f"{self.route_rows} needs --route-imitation > 0")
-        if self.explore_return and self.collect != "serial":
-            raise ConfigError("explore_return", f"needs --collect serial (the graph of visited cells lives in the "
-                                                f"collector), got --collect {self.collect}")
+
+    @property
+    def preset(self) -> str:
+        """The :data:`~hacx_torchrl.hierarchy.PRESETS` entry of :attr:`method` (a named method's own preset)."""
+        return METHODS[self.method][0] if self.method in METHODS else self.method
 
     @staticmethod
     def _check_field(f: dataclasses.Field, v: Any) -> None:
@@ -270,8 +296,10 @@ class RunConfig:
         """
         d = D.DOMAIN_DEFAULTS[self.task]
         out = {}
+        if self.method in METHODS:
+            out.update(METHODS[self.method][1])
         if self.levels is None:
-            out["levels"] = 1 if self.method == "rnd" else D.PAPER_LEVELS
+            out["levels"] = 1 if self.preset == "rnd" else D.PAPER_LEVELS
         if self.episodes is None:
             out["episodes"] = d["episodes"]
         if self.rnd_phase is None:

@@ -9,7 +9,7 @@ import os
 import random
 import time
 from concurrent.futures import ThreadPoolExecutor
-from typing import Any
+from typing import Any, Sequence
 
 import numpy as np
 import torch
@@ -23,6 +23,7 @@ from hacx_torchrl.collector import HierarchicalCollector, level_key, split_batch
 from hacx_torchrl.collector_process import CollectorProcess
 from hacx_torchrl.csv_logger import CSVLogger
 from hacx_torchrl.curiosity import CuriosityReward
+from hacx_torchrl.extensions import Extension
 from hacx_torchrl.flat_adam import FlatAdam
 from hacx_torchrl.goal_env import GoalEnv
 from hacx_torchrl.hierarchy import Hierarchy, _is_int, _is_real
@@ -50,15 +51,6 @@ class TrainerConfig:
             (:class:`~hacx_torchrl.HACLoss`'s ``preact_l2``; not pi_e's); HAC: 0 (none).
         target_margin: every level's clipped TD targets lie in ``[-(1 - m) H, 0]``
             (:class:`~hacx_torchrl.HACLoss`'s ``target_margin``; not pi_e's); HAC: 0.
-        route_imitation: with ``HierarchyConfig.goal_return``, the weight ``w`` of a behaviour-cloning
-            term added to the top level's pi_g actor loss (not pi_e's):
-            ``w * mean(|pi_g(s, g) - a|^2)`` (squared distance in the subgoal space's units) over
-            a batch of the goal returns' proposals (the collector's ``"route"`` rows, kept in
-            :attr:`route_buffer`); 0: off, the paper's DDPG actor. Why: under the task's fixed
-            goal the top critic rates untried subgoals far above the route's, so DDPG's actor
-            never follows the routes its own training episodes take (docs/results.md).
-        route_rows: which proposals route imitation keeps: ``"all"`` or ``"reached"`` (only those
-            whose attempt the levels below reached, the collector's ``("route", "reached")``).
         min_buffer: a level learns only once its buffer holds more than this (HAC: 250).
         eval_every: training episodes between evaluations (HAC: 100).
         test_episodes: greedy test episodes per evaluation (the paper: 50; HAC: 100).
@@ -104,8 +96,6 @@ class TrainerConfig:
     lr: float = D.LR
     preact_l2: float = D.PREACT_L2
     target_margin: float = D.TARGET_MARGIN
-    route_imitation: float = D.ROUTE_IMITATION
-    route_rows: str = D.ROUTE_ROWS
     min_buffer: int = D.MIN_BUFFER
     eval_every: int = D.EVAL_EVERY
     test_episodes: int = D.TEST_EPISODES
@@ -142,18 +132,14 @@ class TrainerConfig:
             v = getattr(self, name)
             if not _is_real(v) or not math.isfinite(v) or v <= 0:
                 bad(name, "a finite number > 0")
-        for name in ("preact_l2", "route_imitation"):
-            v = getattr(self, name)
-            if not _is_real(v) or not math.isfinite(v) or v < 0:
-                bad(name, "a finite number >= 0")
+        if not _is_real(self.preact_l2) or not math.isfinite(self.preact_l2) or self.preact_l2 < 0:
+            bad("preact_l2", "a finite number >= 0")
         if not _is_real(self.target_margin) or not 0 <= self.target_margin <= 0.5:
             bad("target_margin", "a number in [0, 0.5]")
         if self.explore_reward not in D.EXPLORE_REWARDS:
             bad("explore_reward", " or ".join(map(repr, D.EXPLORE_REWARDS)))
         if self.collect not in D.COLLECTS:
             bad("collect", " or ".join(map(repr, D.COLLECTS)))
-        if self.route_rows not in D.ROUTE_ROWS_CHOICES or (self.route_rows != D.ROUTE_ROWS and not self.route_imitation):
-            bad("route_rows", " or ".join(map(repr, D.ROUTE_ROWS_CHOICES)) + f" ({D.ROUTE_ROWS!r} without route_imitation)")
         try:
             device = torch.device(self.device)
         except (RuntimeError, TypeError):
@@ -206,10 +192,9 @@ class _Learner:
       weight gradients, which the reference path detaches anyway).
     """
 
-    def __init__(self, actor, critic, *, q_bound: float, gamma: float, lr: float, clip_target: bool,
-                 preact_l2: float = D.PREACT_L2, target_margin: float = D.TARGET_MARGIN, imitation: float = 0.0) -> None:
-        self.loss = HACLoss(actor, critic, q_bound=q_bound, gamma=gamma, clip_target=clip_target,
-                            preact_l2=preact_l2, target_margin=target_margin, imitation=imitation)
+    def __init__(self, loss: HACLoss, *, lr: float) -> None:
+        self.loss = loss
+        actor, critic = loss.actor_network, loss.value_network
         self.actor_opt = FlatAdam(actor.parameters(), lr=lr)
         self.critic_opt = FlatAdam(critic.parameters(), lr=lr)
         self._actor, self._critic = actor.module, critic.module
@@ -217,20 +202,21 @@ class _Learner:
         self.actor_keys, self.critic_keys = list(actor.in_keys), list(critic.in_keys)  # critic: [..., "action"]
         self.keys = list(dict.fromkeys([*self.critic_keys, *(("next", k) for k in self.actor_keys),
                                         ("next", "reward"), ("next", "no_bootstrap")]))
-        self._gamma = float(gamma)
+        self._gamma = loss.gamma
         self._low, self._high = self.loss.target_bounds
-        self.imitation = self.loss.imitation  # TrainerConfig.route_imitation (the updates' imitate=)
+        self.extra_keys = list(loss.extra_keys)  # the rows of the loss's extra actor term (a variant's)
 
-    def update(self, batch: TensorDictBase, imitate: TensorDictBase | None = None) -> dict[str, float]:
-        """One update through :class:`HACLoss`; ``imitate``: demonstration rows for its :meth:`HACLoss.loss_imitation`."""
+    def update(self, batch: TensorDictBase, extra: TensorDictBase | None = None) -> dict[str, float]:
+        """One update through :class:`HACLoss`; ``extra``: rows for its extra actor term (a variant's)."""
         # HAC: the critic first, then the actor against the updated critic.
         loss_value, meta = self.loss.loss_value(batch)
         self.critic_opt.zero_grad()
         loss_value.backward()
         self.critic_opt.step()
         loss_actor, _ = self.loss.loss_actor(batch)
-        if imitate is not None and self.imitation:
-            loss_actor = loss_actor + self.loss.loss_imitation(imitate)
+        if extra is not None:
+            loss_actor = loss_actor + self.loss.extra_actor_loss(
+                self._actor, *(extra.get(k).detach() for k in self.extra_keys))
         self.actor_opt.zero_grad()
         loss_actor.backward()
         self.actor_opt.step()
@@ -242,12 +228,11 @@ class _Learner:
 
     METRICS = ("loss_value", "loss_actor", "q")
 
-    def update_tensors(self, b: dict, imitate: tuple | None = None) -> torch.Tensor:
+    def update_tensors(self, b: dict, extra: tuple | None = None) -> torch.Tensor:
         """The update of :meth:`update` from a dict of tensors keyed like :attr:`keys`.
 
-        ``imitate``: ``(observation, goal, action)`` rows whose actions the actor also imitates, the
-        term ``imitation * mean(|actor(observation, goal) - action|^2)`` added to its loss
-        (:meth:`HACLoss.loss_imitation`).
+        ``extra``: the :attr:`extra_keys` tensors of the rows of the loss's extra actor term
+        (:meth:`HACLoss.extra_actor_loss`, a variant's), added to the actor's loss.
         Returns ``[loss_value, loss_actor, q]`` as one detached tensor (no device sync).
         """
         inputs = [b[k] for k in self.actor_keys]
@@ -265,9 +250,8 @@ class _Learner:
         loss_actor = -self._critic(*inputs, action).mean()
         if self.loss.preact_l2:
             loss_actor = loss_actor + self.loss.preact_l2 * self.loss.preact_penalty(z)
-        if imitate is not None and self.imitation:
-            obs, goal, target = imitate
-            loss_actor = loss_actor + self.imitation * self.loss.imitation_penalty(self._actor(obs, goal), target)
+        if extra is not None:
+            loss_actor = loss_actor + self.loss.extra_actor_loss(self._actor, *extra)
         self._step(self.actor_opt, self._actor_params, loss_actor)
         return torch.stack([loss_value.detach(), loss_actor.detach(), pred.detach().mean()])
 
@@ -326,19 +310,22 @@ class Trainer:
         run_dir: str,
         rnd: RNDCurriculum | None = None,
         run_config: dict[str, Any] | None = None,
+        extensions: Sequence[Extension] = (),
     ) -> None:
         self.config = config.validate()
         self.env, self.agent, self.run_dir = env, hierarchy, run_dir
+        self.extensions = list(extensions)
         hc = hierarchy.config
         if hc.explores and rnd is None:
             spec = env.hierarchy_spec.end_goal
             rnd = RNDCurriculum(input_low=spec.low, input_high=spec.high, seed=config.seed)
         self.rnd = rnd if hc.explores else None
         self._seed_everything(config.seed)
-        if config.collect == "ahead" and hc.explore_return:
-            raise ValueError("TrainerConfig.collect: 'ahead' collects in a copy of the collector, whose graph of "
-                             "visited cells (HierarchyConfig.explore_return) the learner's would not see; use 'serial'")
-        self.collector = HierarchicalCollector(env, hierarchy, frames_per_batch=1)
+        serial = [type(e).__name__ for e in self.extensions if e.needs_serial_collection]
+        if config.collect == "ahead" and serial:
+            raise ValueError(f"TrainerConfig.collect: 'ahead' collects in a copy of the collector, whose state the "
+                             f"extensions {serial} keep in this one; use 'serial'")
+        self.collector = HierarchicalCollector(env, hierarchy, frames_per_batch=1, extensions=self.extensions)
         self.collector.set_seed(config.seed)
         self.device = torch.device(config.device)
         hierarchy.to(self.device)  # after the collector: it keeps numpy copies of what it needs
@@ -346,22 +333,18 @@ class Trainer:
             hierarchy, episodes_to_store=config.episodes_to_store, max_size=config.max_buffer_size, device=self.device
         )
         clip = not any(hc.curious)  # CHAC's code does not clip the target
-        self.learners = [
-            _Learner(lvl.actor, lvl.critic, q_bound=lvl.q_bound, gamma=hc.gamma, lr=config.lr, clip_target=clip,
-                     preact_l2=config.preact_l2, target_margin=config.target_margin,
-                     imitation=config.route_imitation if i == len(hierarchy.levels) - 1 else 0.0)
-            for i, lvl in enumerate(hierarchy.levels)
-        ]
+        self.learners = []
+        for i, lvl in enumerate(hierarchy.levels):
+            loss = HACLoss(lvl.actor, lvl.critic, q_bound=lvl.q_bound, gamma=hc.gamma, clip_target=clip,
+                           preact_l2=config.preact_l2, target_margin=config.target_margin)
+            for ext in self.extensions:
+                loss = ext.make_loss(self, i, loss)
+            self.learners.append(_Learner(loss, lr=config.lr))
         top = hierarchy.levels[-1]
-        if config.route_imitation and not hc.goal_return:
-            raise ValueError("TrainerConfig.route_imitation: > 0 needs HierarchyConfig.goal_return (the routes it imitates)")
-        # the goal returns' top-level proposals (collector's "route" rows), for route_imitation
-        self.route_buffer = make_replay_buffer(self.buffers[-1].storage.max_size, device=self.device) \
-            if config.route_imitation else None
         self.explorer = None
         if self.rnd is not None:
-            self.explorer = _Learner(top.explore_actor, top.explore_critic, q_bound=top.q_bound, gamma=hc.gamma,
-                                     lr=config.lr, clip_target=True)
+            self.explorer = _Learner(HACLoss(top.explore_actor, top.explore_critic, q_bound=top.q_bound, gamma=hc.gamma,
+                                             clip_target=True), lr=config.lr)
             # pi_e's rows are a subset of the top level's: the same capacity
             self.explore_buffer = make_replay_buffer(self.buffers[-1].storage.max_size, device=self.device)
         self.curiosity = [
@@ -455,8 +438,8 @@ class Trainer:
             "collect_time": t1 - t0, "learn_time": t2 - t1, "wall_time": self.wall_time, **metrics,
         }
         row["visited_cells"] = int((self.visits > 0).sum())
-        if "return_steps" in ep.keys():  # HierarchyConfig.explore_return
-            row.update({k: float(ep[k].float().nanmean()) for k in ("return_distance", "return_gap", "return_steps")})
+        for ext in self.extensions:
+            ext.on_log(self, row, ep)
         if self.rnd is not None:
             row["rnd_phase"] = self.rnd.phase
         self.logger.log(row)
@@ -477,12 +460,8 @@ class Trainer:
                 td = part[level_key(i)]
                 if td.numel():
                     rb.extend(td.to(self.device))
-            if self.route_buffer is not None:
-                route = part["route"]
-                if self.config.route_rows == "reached":
-                    route = route[route["reached"]]
-                if route.shape[0]:
-                    self.route_buffer.extend(route.select("observation", "goal", "action", "episode").to(self.device))
+            for ext in self.extensions:
+                ext.on_store(self, part)
             visited = part["visited", "achieved_goal"]
             cells = self.map_cells(visited.numpy())
             np.add.at(self.visits, cells, 1)
@@ -555,12 +534,12 @@ class Trainer:
         if learning:
             for i, (rb, learner, cur) in enumerate(zip(self.buffers, self.learners, self.curiosity)):
                 if len(rb) > cfg.min_buffer:
-                    jobs.append((f"level_{i}", learner, cur, self._draw(rb)))
+                    jobs.append((i, learner, cur, self.draw(rb)))
         explore = learning and self.explorer is not None and len(self.explore_buffer) > cfg.min_buffer
-        idx_e = self._draw(self.explore_buffer) if explore else None
-        top = f"level_{len(self.buffers) - 1}"
-        if self.route_buffer is not None and len(self.route_buffer) and jobs and jobs[-1][0] == top:
-            jobs[-1] = (*jobs[-1], self._draw(self.route_buffer))  # route_imitation's rows
+        idx_e = self.draw(self.explore_buffer) if explore else None
+        # the extensions' rows for a level's extra actor term, drawn after the levels' (a fixed order)
+        jobs = [(f"level_{i}", learner, cur, draw, *(d for ext in self.extensions for d in ext.actor_draws(self, i)))
+                for i, learner, cur, draw in jobs]
 
         def curriculum_then_explorer() -> dict[str, float]:
             out = self._end_rnd_episodes()
@@ -597,7 +576,7 @@ class Trainer:
             name, learner, _, *draws = jobs[t - first]
             rows = [_gather(*draw) for draw in draws]  # only the keys the updates read are staged
             proc.submit(t, name, rows[0].select(*learner.keys),
-                        *(r.select("observation", "goal", "action") for r in rows[1:]))
+                        *(r.select(*learner.extra_keys) for r in rows[1:]))
         results = {}
         for t, task in enumerate(tasks):  # ... and this process in order, from the bottom up
             if t not in moved:
@@ -615,8 +594,8 @@ class Trainer:
         if self._proc is None:
             movable = self._movable
             share = [x for lr in movable.values() for x in (lr._actor, lr._critic, lr.actor_opt, lr.critic_opt)]
-            self._proc = LearnerProcess(lambda name, rows, imitate: self._run_updates(
-                name, movable[name], None, rows, imitate), share=share)
+            self._proc = LearnerProcess(lambda name, rows, extra: self._run_updates(
+                name, movable[name], None, rows, extra), share=share)
         return self._proc
 
     def close(self) -> None:
@@ -628,7 +607,7 @@ class Trainer:
             self._pool.shutdown()
             self._pool = None
 
-    def _draw(self, rb) -> tuple:
+    def draw(self, rb) -> tuple:
         """``(buffer, indices [updates, batch])``: what ``updates`` calls of ``rb.sample`` would draw."""
         n = min(len(rb), self.config.batch_size)
         return rb, torch.randint(0, len(rb), (self.config.updates, n), device=rb.storage.device)
@@ -657,12 +636,12 @@ class Trainer:
         return self._new[1]
 
     def _run_updates(self, name: str, learner: _Learner, cur: CuriosityReward | None, rows,
-                     imitate=None) -> dict[str, float]:
-        """``updates`` updates of one learner on its gathered rows (``[updates * batch]``); ``imitate``:
-        rows for its actor's route imitation, split the same way."""
+                     extra=None) -> dict[str, float]:
+        """``updates`` updates of one learner on its gathered rows (``[updates * batch]``); ``extra``:
+        rows for its loss's extra actor term (a variant's), split the same way."""
         acc, n = [], self.config.updates
-        parts = [None] * n if imitate is None else [
-            (p.get("observation"), p.get("goal"), p.get("action")) for p in imitate.split(imitate.shape[0] // n)]
+        parts = [None] * n if extra is None else [
+            tuple(p.get(k) for k in learner.extra_keys) for p in extra.split(extra.shape[0] // n)]
         for part, im in zip(rows.split(rows.shape[0] // n), parts):
             if cur is not None:
                 cur.mix(part)  # the bonus uses the forward model before its update (CHAC)

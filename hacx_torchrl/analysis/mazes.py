@@ -18,7 +18,7 @@ from tensordict import TensorDictBase
 from hacx_envs import layouts
 from hacx_torchrl.analysis._common import (_at_rest, _check_index, _f32, _greedy_subgoals, _in_box, _path_along, _policy,
                                            level_goal_space)
-from hacx_torchrl.frontier import shortest_paths, walk_ahead
+from hacx_torchrl.variants.frontier import shortest_paths, walk_ahead
 from hacx_torchrl.hierarchy import Hierarchy
 
 __all__ = ["visited_frontier", "novelty_coverage", "subgoal_walls", "corridor_subgoals", "explore_subgoals",

@@ -499,6 +499,8 @@ def _tasks(values: Sequence[str], recipes: str, field: str) -> list[tuple[str, s
     import hacx_envs
 
     allowed = [f"{w}/{t}" for w, t in hacx_envs.ALL_TASKS if os.path.exists(os.path.join(recipes, f"{t}.py"))]
+    if os.path.exists(os.path.join(recipes, "maze.py")):  # a layout file of your own: flags give --layout
+        allowed += [f"{w}/maze" for w in dict.fromkeys(w for w, _ in hacx_envs.ALL_TASKS)]
     for v in values:
         if v not in allowed:
             raise ValueError(f"{field}: unknown task {v!r}; allowed: {', '.join(allowed)}")
@@ -507,7 +509,9 @@ def _tasks(values: Sequence[str], recipes: str, field: str) -> list[tuple[str, s
 
 def _grid(raw: dict, name: str, recipes: str) -> dict:
     from hacx_torchrl.hierarchy import PRESETS
+    from hacx_torchrl.run_config import METHODS
 
+    methods = sorted(PRESETS) + sorted(METHODS)
     field = lambda key: f"{name}.{key}" if name else "recipe flags" if key == "flags" else f"--{key}"  # noqa: E731
     for key in ("tasks", "methods", "seeds"):
         if not raw.get(key):
@@ -515,8 +519,8 @@ def _grid(raw: dict, name: str, recipes: str) -> dict:
     if not all(isinstance(v, str) for v in raw["tasks"] + raw["methods"] + raw.get("flags", [])):
         raise ValueError(f"{field('tasks')}/methods/flags: lists of strings")
     for m in raw["methods"]:
-        if m not in PRESETS:
-            raise ValueError(f"{field('methods')}: unknown method {m!r}; allowed: {', '.join(sorted(PRESETS))}")
+        if m not in methods:
+            raise ValueError(f"{field('methods')}: unknown method {m!r}; allowed: {', '.join(methods)}")
     for s in raw["seeds"]:
         if not isinstance(s, int) or isinstance(s, bool) or s < 0:
             raise ValueError(f"{field('seeds')}: seeds are integers >= 0, got {s!r}")

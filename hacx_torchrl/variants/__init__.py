@@ -5,5 +5,7 @@ measurement that justifies it (or that it is under ablation).
 """
 
 from hacx_torchrl.variants.count_novelty import CountNovelty
+from hacx_torchrl.variants.returns import Returns
+from hacx_torchrl.variants.route_imitation import RouteImitation, RouteImitationLoss
 
-__all__ = ["CountNovelty"]
+__all__ = ["CountNovelty", "Returns", "RouteImitation", "RouteImitationLoss"]

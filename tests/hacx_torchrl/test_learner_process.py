@@ -31,7 +31,7 @@ def test_each_job_runs_once_wherever_and_both_sides_see_every_update():
     net, opt = _net_and_opt()
     ref_net, ref_opt = _net_and_opt()
     batches = [_rows(n, s) for s, n in enumerate([8, 8, 16, 4, 16, 16, 4, 8])]  # a larger batch restages
-    with LearnerProcess(lambda name, rows, imitate: _step(net, opt, rows), share=[net, opt]) as proc:
+    with LearnerProcess(lambda name, rows, extra: _step(net, opt, rows), share=[net, opt]) as proc:
         for i, b in enumerate(batches):
             proc.begin(2)
             if i % 2 == 0:  # the process's: this one never claims it
@@ -56,7 +56,7 @@ def test_a_claimed_job_is_skipped_there():
     net, opt = _net_and_opt()
     calls = torch.zeros(1).share_memory_()
 
-    def run(name, rows, imitate):
+    def run(name, rows, extra):
         calls.add_(1)
         return {}
 
@@ -68,20 +68,20 @@ def test_a_claimed_job_is_skipped_there():
     assert float(calls) == 0
 
 
-def test_imitation_rows_are_staged_beside_the_rows():
+def test_extra_rows_are_staged_beside_the_rows():
     net, _ = _net_and_opt()
-    with LearnerProcess(lambda name, rows, im: {"n": rows.shape[0], "m": float(im.get("x").sum())},
+    with LearnerProcess(lambda name, rows, extra: {"n": rows.shape[0], "m": float(extra.get("x").sum())},
                         share=[net]) as proc:
-        rows, im = _rows(4, 0), _rows(6, 1)
+        rows, extra = _rows(4, 0), _rows(6, 1)
         proc.begin(1)
-        proc.submit(0, "a", rows, im)
-        assert proc.finish() == {0: {"n": 4, "m": float(im.get("x").sum())}}
+        proc.submit(0, "a", rows, extra)
+        assert proc.finish() == {0: {"n": 4, "m": float(extra.get("x").sum())}}
 
 
 def test_errors_there_are_raised_here_and_a_replaced_state_is_invalid():
     net, opt = _net_and_opt()
 
-    def run(name, rows, imitate):
+    def run(name, rows, extra):
         raise KeyError("boom")
 
     proc = LearnerProcess(run, share=[net, opt])
@@ -100,7 +100,7 @@ def test_errors_there_are_raised_here_and_a_replaced_state_is_invalid():
 
 def test_a_dead_process_is_an_error_not_a_hang():
     net, _ = _net_and_opt()
-    proc = LearnerProcess(lambda name, rows, imitate: {}, share=[net])
+    proc = LearnerProcess(lambda name, rows, extra: {}, share=[net])
     proc._proc.kill()
     proc._proc.join()
     proc.begin(1)

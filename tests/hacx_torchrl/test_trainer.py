@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import copy
 import os
 
 import numpy as np
@@ -12,12 +11,13 @@ import torch
 
 import hacx_envs
 from hacx_torchrl import GoalEnv, Hierarchy, Trainer, TrainerConfig, exploration_batch, preset, RNDCurriculum
-from hacx_torchrl import Level, TransitionType
-from hacx_torchrl.trainer import _Learner
+from hacx_torchrl import TransitionType
+from hacx_torchrl.variants import Returns
 
 
 def make_trainer(run_dir, method="hacx", episodes=6, checkpoint_every=3, phase_episodes=2, explore_reward="current",
-                 **preset_overrides):
+                 extensions=None, **preset_overrides):
+    """``extensions``: a callable returning a fresh list of the trainer's extensions (a resume builds another)."""
     torch.manual_seed(0)
     env = GoalEnv(hacx_envs.load("point", "reacher", task_kwargs={"random": 0}))
     agent = Hierarchy(preset(method, levels=2, horizon=5, **preset_overrides), env.hierarchy_spec)
@@ -31,15 +31,16 @@ def make_trainer(run_dir, method="hacx", episodes=6, checkpoint_every=3, phase_e
         spec = env.hierarchy_spec.end_goal
         rnd = RNDCurriculum(input_low=spec.low, input_high=spec.high, phase_episodes=phase_episodes, update_steps=5,
                             seed=0)
-    return Trainer(env, agent, cfg, run_dir=str(run_dir), rnd=rnd)
+    return Trainer(env, agent, cfg, run_dir=str(run_dir), rnd=rnd, extensions=[] if extensions is None else extensions())
 
 
 def _comparable(df: pd.DataFrame) -> pd.DataFrame:
     return df.drop(columns=[c for c in df.columns if "time" in c]).reset_index(drop=True)
 
 
-@pytest.mark.parametrize("method, kw", [("hacx", {}), ("chac", {}), ("hacx", {"explore_return": 2.0, "tau": 1.0}),
-                                        ("hac", {"explore_return": 2.0, "goal_return": True})],
+@pytest.mark.parametrize("method, kw", [("hacx", {}), ("chac", {}),
+                                        ("hacx", {"tau": 1.0, "extensions": lambda: [Returns(lookahead=2.0)]}),
+                                        ("hac", {"extensions": lambda: [Returns(lookahead=2.0, explore=False, goal=True)]})],
                          ids=["hacx", "chac", "hacx-explore-return", "hac-goal-return"])
 def test_resume_continues_exactly(tmp_path, method, kw):
     straight = make_trainer(tmp_path / "a", method, **kw).train()
@@ -85,26 +86,6 @@ def test_learn_processes_train_and_resume_like_one_process(tmp_path, method, mon
             assert sa.keys() == sb.keys() and all(torch.equal(sa[i][k], sb[i][k]) for i in sa for k in sa[i])
     assert resumed._proc is None  # train() closed it
     assert sum(ran_there) > 0 if method == "hacx" else sum(ran_there) == 0  # CHAC: every level is curious
-
-
-def test_explore_return_rows_say_where_each_return_went(tmp_path):
-    t = make_trainer(tmp_path, "hacx", episodes=4, explore_return=2.0, tau=1.0)
-    train = t.train().query("kind == 'train'")
-    first, later = train.iloc[0], train.iloc[1:]
-    assert first["return_steps"] == 0 and pd.isna(first["return_distance"])  # nothing recorded yet
-    # the reacher's starts are random: a start with no recorded cell connected to it plans no return (0 m)
-    went = later[later["return_distance"] > 0]
-    assert len(went) >= 2 and (went["return_steps"] >= 1).all() and (later["return_distance"] >= 0).all()
-    assert ((went["return_gap"] >= 0) & (went["return_gap"] <= went["return_distance"])).all()
-    assert (later[later["return_distance"] == 0]["return_steps"] == 0).all()
-    assert len(t.collector.frontier) > 1
-
-
-def test_explore_return_refuses_collecting_ahead(tmp_path):
-    env = GoalEnv(hacx_envs.load("point", "reacher", task_kwargs={"random": 0}))
-    agent = Hierarchy(preset("hacx", levels=2, horizon=5, explore_return=2.0), env.hierarchy_spec)
-    with pytest.raises(ValueError, match="collect: 'ahead'"):
-        Trainer(env, agent, TrainerConfig(episodes=1, collect="ahead", progress=False), run_dir=str(tmp_path))
 
 
 def test_rows_and_learning_metrics(tmp_path):
@@ -234,25 +215,30 @@ def test_one_fast_update_gives_the_hacloss_update(explore_head, clip, preact_l2,
     # Same weights, batch and (non-trivial) Adam state: one update through each path.
     import copy
 
-    from hacx_torchrl import Level
+    from hacx_torchrl import HACLoss, Level
     from hacx_torchrl.trainer import _Learner
+    from hacx_torchrl.variants import RouteImitationLoss
 
     torch.manual_seed(0)
     lvl = Level(1, obs_dim=6, goal_dim=3, action_low=[-1, -2], action_high=[1, 2], horizon=3, explore=True)
     actor, critic = (lvl.explore_actor, lvl.explore_critic) if explore_head else (lvl.actor, lvl.critic)
-    kw = dict(q_bound=3.0, gamma=0.98, lr=1e-2, clip_target=clip, preact_l2=preact_l2, target_margin=margin,
-              imitation=imitation)
-    ref = _Learner(actor, critic, **kw)
+    kw = dict(q_bound=3.0, gamma=0.98, clip_target=clip, preact_l2=preact_l2, target_margin=margin)
+
+    def learner(a, c):  # the route imitation's loss where it imitates, else HAC's
+        loss = RouteImitationLoss(a, c, imitation=imitation, **kw) if imitation else HACLoss(a, c, **kw)
+        return _Learner(loss, lr=1e-2)
+
+    ref = learner(actor, critic)
     for s in range(3):  # some Adam state first, through the reference path
         ref.update(_level_batch(64, 6, 0 if explore_head else 3, 2, seed=10 + s))
     a2, c2 = copy.deepcopy(actor), copy.deepcopy(critic)
-    fast = _Learner(a2, c2, **kw)
+    fast = learner(a2, c2)
     fast.load_state_dict(copy.deepcopy(ref.state_dict()))
     batch = _level_batch(64, 6, 0 if explore_head else 3, 2, seed=1)
     before = [p.detach().clone() for p in a2.parameters()]
     torch.manual_seed(7)  # the same RNG state on both paths
     demo = _level_batch(16, 6, 3, 2, seed=2).select("observation", "goal", "action") if imitation else None
-    m_ref = ref.update(batch.clone(), demo)
+    m_ref = ref.update(batch.clone(), demo)  # the demonstration rows as a TensorDict: the loss's extra rows
     torch.manual_seed(7)
     m_fast = fast.update_tensors({k: batch.get(k) for k in fast.keys},
                                  None if demo is None else (demo["observation"], demo["goal"], demo["action"])).tolist()
@@ -368,101 +354,3 @@ def test_rows_judged_incrementally_match_a_full_judgement(tmp_path, monkeypatch,
         paid += int((rows.get(("next", "reward")) == 0).sum())
     assert paid > 0  # the batches held rows that pay pi_e: the comparison is not of all -1
     assert t._new[0] == t.rnd.phase and 0 < int(t._new[1].sum()) < len(rb)
-
-def _walled_trainer(run_dir, route_imitation, route_rows="all", horizon=(40, 12)):
-    """A 2-level HACx on test_frontier's walled grid whose graph already holds the way round the wall
-    to the goal: pi_g's training episodes (tau = 0) are goal returns from the first one on."""
-    from test_frontier import ROUND, WALLED
-    torch.manual_seed(0)
-    env = GoalEnv(hacx_envs.make_task("point", WALLED, random=0, speed=0.2, max_actions=300))
-    agent = Hierarchy(preset("hacx", levels=2, horizon=list(horizon), tau=0.0, explore_return=2.0, goal_return=True,
-                             subgoal_test_prob=0.0), env.hierarchy_spec)
-    cfg = TrainerConfig(episodes=3, pretrain_episodes=0, updates=40, batch_size=32, min_buffer=10, eval_every=3,
-                        test_episodes=1, max_buffer_size=5000, progress=False, seed=0, route_imitation=route_imitation,
-                        route_rows=route_rows)
-    t = Trainer(env, agent, cfg, run_dir=str(run_dir))
-    t.collector.frontier.record(ROUND, ROUND)
-    return t
-
-
-def _route_error(t) -> float:
-    rows = t.route_buffer.storage.get(torch.arange(len(t.route_buffer)))
-    with torch.no_grad():
-        out = t.agent.levels[-1].actor.module(rows["observation"], rows["goal"])
-    return float((out - rows["action"]).pow(2).sum(-1).mean())
-
-
-def test_route_imitation_pulls_pi_gs_top_actor_to_the_goal_returns_subgoals(tmp_path):
-    t = _walled_trainer(tmp_path / "a", route_imitation=1.0)
-    before = _route_error(t) if len(t.route_buffer) else None
-    assert before is None  # nothing stored before the first episode
-    t.train()
-    assert len(t.route_buffer) > 0 and t.learners[-1].imitation == 1.0 and t.learners[0].imitation == 0.0
-    plain = _walled_trainer(tmp_path / "b", route_imitation=0.0)
-    assert plain.route_buffer is None and plain.learners[-1].imitation == 0.0
-    plain.train()
-    plain.route_buffer = t.route_buffer  # the same rows, to measure the untaught actor on them
-    # 120 updates: the taught actor's squared distance to the routes' subgoals falls well below the untaught one's
-    assert _route_error(t) < 0.25 * _route_error(plain)
-    # the route rows are part of the checkpoint
-    again = _walled_trainer(tmp_path / "a", route_imitation=1.0)
-    assert again.load_checkpoint() and len(again.route_buffer) == len(t.route_buffer)
-    assert _route_error(again) == pytest.approx(_route_error(t))
-
-
-def test_learn_processes_stage_the_route_imitation_rows(tmp_path):
-    # the top level's route rows travel to the learner process beside its batch: the same run
-    straight = _walled_trainer(tmp_path / "a", route_imitation=1.0)
-    log_a = straight.train()
-    t = _walled_trainer(tmp_path / "b", route_imitation=1.0)
-    t.config.learn_processes = 2
-    log_b = t.train()
-    pd.testing.assert_frame_equal(_comparable(log_b), _comparable(log_a), check_dtype=False)
-    for (name, p), q in zip(t.agent.named_parameters(), straight.agent.parameters()):
-        assert torch.equal(p, q), name
-    assert _route_error(t) == _route_error(straight)
-
-
-def test_route_rows_reached_keeps_only_the_proposals_the_levels_below_reached(tmp_path):
-    for rows in ("all", "reached"):
-        t = _walled_trainer(tmp_path / rows, route_imitation=1.0, route_rows=rows, horizon=(8, 40))
-        seek = lambda obs, goal: np.clip(goal[:2] - obs[:2] - 0.5 * obs[2:4], -1.0, 1.0)  # noqa: E731
-        t.collector.set_actors(([seek, lambda obs, goal: goal[:2].copy()], lambda obs, goal: obs[:2].copy()))
-        batch = t.collector.rollout()  # scripted level 0, 8 actions of 0.2 m: some of the route's hops fall short
-        t.store(batch)
-        route = batch["route"]
-        kept = route if rows == "all" else route[route["reached"]]
-        assert 0 < kept.shape[0] and (rows == "all" or kept.shape[0] < route.shape[0])  # "reached" drops some
-        stored = t.route_buffer.storage.get(torch.arange(len(t.route_buffer)))
-        assert torch.equal(stored["action"], kept["action"]) and torch.equal(stored["observation"], kept["observation"])
-    for bad in ({"route_rows": "reached"}, {"route_rows": "some", "route_imitation": 1.0}):
-        with pytest.raises(ValueError, match="TrainerConfig.route_rows must be 'all' or 'reached'"):
-            TrainerConfig(**bad)
-
-
-def test_route_imitation_adds_its_hand_derived_term_to_the_actors_loss():
-    torch.manual_seed(0)
-    lvl = Level(1, obs_dim=3, goal_dim=2, action_low=[-2, -2], action_high=[2, 2], horizon=5)
-    b = {"observation": torch.randn(4, 3), "goal": torch.randn(4, 2), "action": torch.rand(4, 2),
-         ("next", "observation"): torch.randn(4, 3), ("next", "goal"): torch.randn(4, 2),
-         ("next", "reward"): -torch.ones(4, 1), ("next", "no_bootstrap"): torch.zeros(4, 1, dtype=torch.bool)}
-    obs, goal, target = torch.randn(3, 3), torch.randn(3, 2), torch.tensor([[1.0, 0.0], [0.0, -1.0], [0.5, 0.5]])
-    losses = []
-    for w in (0.0, 2.5):
-        level = copy.deepcopy(lvl)
-        learner = _Learner(level.actor, level.critic, q_bound=5, gamma=0.98, lr=1e-3, clip_target=True, imitation=w)
-        with torch.no_grad():
-            out = level.actor.module(obs, goal)  # before the update: the actor step reads it so
-        losses.append(float(learner.update_tensors(b, (obs, goal, target))[1]))
-    expected = 2.5 * float(((out - target) ** 2).sum(-1).mean())  # w * mean over rows of the squared distance
-    assert losses[1] - losses[0] == pytest.approx(expected, rel=1e-5)
-
-
-def test_route_imitation_needs_goal_returns(tmp_path):
-    env = GoalEnv(hacx_envs.load("point", "reacher", task_kwargs={"random": 0}))
-    agent = Hierarchy(preset("hacx", levels=2, horizon=5, explore_return=2.0), env.hierarchy_spec)
-    with pytest.raises(ValueError, match="route_imitation: > 0 needs HierarchyConfig.goal_return"):
-        Trainer(env, agent, TrainerConfig(route_imitation=1.0, progress=False), run_dir=str(tmp_path))
-    for value in (-1.0, float("nan")):
-        with pytest.raises(ValueError, match="route_imitation"):
-            TrainerConfig(route_imitation=value)

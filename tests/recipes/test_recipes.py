@@ -176,29 +176,42 @@ def test_noise_random_and_pretrain_flags_reach_the_run(tmp_path):
     assert build_run(defaults, str(tmp_path / "default")).agent.levels[-1].action_range is None  # anywhere (HAC)
     assert build_run(defaults, str(tmp_path / "default")).agent.config.penalty_goals == "goal"  # HAC's
     assert build_run(defaults, str(tmp_path / "default")).config.collect == D.COLLECT == "serial"  # HAC's loop
-    assert build_run(defaults, str(tmp_path / "default")).collector.frontier is None  # the paper's pi_e: no return
+    from hacx_torchrl.variants import Returns, RouteImitation, RouteImitationLoss
+
+    def only(t, kind):  # the one extension of that kind the run attached
+        [ext] = [e for e in t.extensions if isinstance(e, kind)]
+        return ext
+
+    plain = build_run(defaults, str(tmp_path / "default"))
+    assert plain.extensions == [] and plain.collector.extensions == []  # the paper's pi_e: no return
     [ret] = configs_from_args(parser, parser.parse_args(["--walker", "point", "--explore-return", "10"]), "reacher")
-    frontier = build_run(ret, str(tmp_path / "return")).collector.frontier
+    t = build_run(ret, str(tmp_path / "return"))
+    returns = only(t, Returns)
+    assert t.collector.extensions == t.extensions and only(t.collector, Returns) is returns
+    frontier = returns.frontier
     assert (frontier.lookahead, frontier.cell, frontier.patience) == (10.0, D.RETURN_CELL, D.RETURN_PATIENCE)
     assert frontier.rest_dims == []  # the point's default subgoal: (x, y)
-    assert not build_run(ret, str(tmp_path / "return")).collector.goal_return  # the paper's pi_g, by default
+    assert returns.explore and not returns.goal  # pi_e's returns; the paper's pi_g, by default
     assert not frontier.shrink  # the committed return runs' rule
     [goal] = configs_from_args(parser, parser.parse_args(["--walker", "point", "--explore-return", "10", "--goal-return",
                                                           "on", "--return-shrink", "on", "--return-patience", "2500"]),
                                "reacher")
-    col = build_run(goal, str(tmp_path / "goal")).collector
-    assert col.goal_return and col.frontier.shrink and col.frontier.patience == 2500
-    assert build_run(goal, str(tmp_path / "goal")).route_buffer is None  # the paper's DDPG actor, by default
+    t = build_run(goal, str(tmp_path / "goal"))
+    returns = only(t, Returns)
+    assert returns.goal and returns.frontier.shrink and returns.frontier.patience == 2500
+    assert not any(isinstance(e, RouteImitation) for e in t.extensions)  # the paper's DDPG actor, by default
+    assert not any(isinstance(lr.loss, RouteImitationLoss) for lr in t.learners)
     [imitate] = configs_from_args(parser, parser.parse_args(["--walker", "point", "--explore-return", "10", "--goal-return",
                                                              "on", "--route-imitation", "0.5"]), "reacher")
     t = build_run(imitate, str(tmp_path / "imitate"))
-    assert [lr.imitation for lr in t.learners] == [0.0] * (len(t.learners) - 1) + [0.5] and t.explorer.imitation == 0.0
-    assert t.route_buffer is not None and D.ROUTE_IMITATION == 0.0
-    assert t.config.route_rows == D.ROUTE_ROWS == "all"
+    assert [isinstance(lr.loss, RouteImitationLoss) for lr in t.learners] == [False] * (len(t.learners) - 1) + [True]
+    assert t.learners[-1].loss.imitation == 0.5 and not isinstance(t.explorer.loss, RouteImitationLoss)
+    assert only(t, RouteImitation).buffer is not None and only(t, Returns).goal and D.ROUTE_IMITATION == 0.0
+    assert only(t, RouteImitation).rows == D.ROUTE_ROWS == "all"
     [reached] = configs_from_args(parser, parser.parse_args(["--walker", "point", "--explore-return", "10", "--goal-return",
                                                              "on", "--route-imitation", "0.5", "--route-rows", "reached"]),
                                   "reacher")
-    assert build_run(reached, str(tmp_path / "reached")).config.route_rows == "reached"
+    assert only(build_run(reached, str(tmp_path / "reached")), RouteImitation).rows == "reached"
     assert build_run(defaults, str(tmp_path / "default")).learners[1].loss.preact_l2 == D.PREACT_L2 == 0.0  # HAC's
     assert build_run(defaults, str(tmp_path / "default")).learners[1].loss.target_margin == D.TARGET_MARGIN == 0.0
     assert {lvl.horizon for lvl in build_run(defaults, str(tmp_path / "default")).agent.levels} == {D.HORIZON}

@@ -7,8 +7,8 @@ over the run's own replay"). The same measurement showed the trained lower level
 routes over the run's own experience to the end of what was visited. :class:`FrontierReturn`
 gives pi_e's episodes that route (Ecoffet et al. 2019, "return, then explore"): the
 collector's top level proposes its subgoals until it arrives (or stops gaining ground), and
-pi_e acts from there. A deviation from the paper, off by default
-(``HierarchyConfig.explore_return``).
+pi_e acts from there. A deviation from the paper: the planner of
+:class:`~hacx_torchrl.variants.returns.Returns`.
 
 Its graph is built from the training episodes themselves: nodes are the ``cell`` m cells of
 the visited end-goal positions, an edge joins the cells of two consecutive states (no map, no
