@@ -8,14 +8,18 @@ times with ``docs/results/runs/<experiment>/<method>/seed_<n>/log.csv``.
 
 from __future__ import annotations
 
+import dataclasses
+import json
 import os
 import shutil
+import tomllib
 
 import numpy as np
 import pandas as pd
 import pytest
 
-from hacx_torchrl.experiment import rebuild_run
+from hacx_torchrl.experiment import build_parser, configs_from_args, rebuild_run
+from hacx_torchrl.run_config import RunConfig
 
 ROOT = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 RUNS = os.path.join(ROOT, "docs", "results", "runs")
@@ -85,3 +89,34 @@ def test_committed_run_reruns_its_first_episodes_exactly(run, episodes, tmp_path
     assert len(got) == episodes + 1  # the evaluation at 0 and the training rows (no other evaluation yet)
     assert got["episode"].tolist() == committed["episode"].tolist()
     assert differing_columns(committed, got) == []
+
+
+def named_method_config(out) -> RunConfig:
+    """Seed 0 of ``configs/slow_spiral_ablation.toml``'s ``named`` grid, as the sweep's command line makes it."""
+    with open(os.path.join(ROOT, "configs", "slow_spiral_ablation.toml"), "rb") as f:
+        grid = tomllib.load(f)["named"]
+    [task] = grid["tasks"]
+    walker, task = task.split("/")
+    parser = build_parser(task)
+    args = parser.parse_args(["--walker", walker, "--method", grid["methods"][0], "--seed", "0", "--out", str(out),
+                              *grid["flags"]])
+    [config] = configs_from_args(parser, args, task)
+    return config
+
+
+def test_the_named_return_method_is_the_committed_return_runs_settings(tmp_path):
+    config = named_method_config(tmp_path / "run")
+    committed = RunConfig.load(os.path.join(RUNS, RETURN, "hacx", "seed_0", "config.json"))
+    assert config.method == "hacx-return" and config.preset == "hacx"
+    assert dataclasses.replace(config, method="hacx") == committed
+
+
+@pytest.mark.learning
+def test_the_named_return_method_reruns_the_committed_return_runs_first_episodes(tmp_path):
+    with open(tmp_path / "config.json", "w") as f:
+        json.dump(named_method_config(tmp_path).to_dict(), f)
+    trainer = rebuild_run(str(tmp_path))
+    trainer.train(until=35)
+    got = trainer.logger.read()
+    committed = pd.read_csv(os.path.join(RUNS, RETURN, "hacx", "seed_0", "log.csv")).iloc[: len(got)]
+    assert len(got) == 36 and differing_columns(committed.reset_index(drop=True), got) == []

@@ -188,10 +188,6 @@ def test_new_mazes_config_runs_each_maze_with_the_slow_spirals_rows():
     assert len({g["group"] for g in grids.values()}) == len(grids)
 
 
-@pytest.mark.xfail(strict=True, raises=SystemExit,
-                   reason="hacx_torchrl/tools/sweep.py takes only hacx_envs.ALL_TASKS, which has no 'maze' task: "
-                          "'unknown task point/maze' (docs/mazes.md; remove this mark once the sweep runs "
-                          "recipes/maze.py)")
 def test_the_sweep_plans_the_new_mazes(tmp_path):
     from hacx_torchrl.tools.sweep import parse
 
