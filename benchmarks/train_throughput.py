@@ -61,9 +61,9 @@ BATCH = 1024
 # version: (the new code's recipe options, the label of its rows); "baseline" runs 40fdd22 without options
 VERSIONS = {
     "baseline": ([], ""),
-    "new": ([], " (learn_threads=1)"),
+    "new": (["--learn-processes", "1"], " (learn_threads=1)"),  # explicit: the recipes' default follows the CPUs
     "new2": (["--learn-threads", "2"], " (learn_threads=2)"),
-    "ahead": (["--collect", "ahead"], " (collect ahead)"),
+    "ahead": (["--collect", "ahead", "--learn-processes", "1"], " (collect ahead)"),
     "ahead2": (["--collect", "ahead", "--learn-threads", "2"], " (collect ahead, learn_threads=2)"),
     "proc": (["--learn-processes", "2"], " (learn_processes=2)"),
     "ahead_proc": (["--collect", "ahead", "--learn-processes", "2"], " (collect ahead, learn_processes=2)"),

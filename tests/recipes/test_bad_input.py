@@ -104,7 +104,9 @@ def finished_run(tmp_path_factory):
     from hacx_torchrl.experiment import main
 
     run = tmp_path_factory.mktemp("bad") / "run"
-    main("reacher", [*TINY, "--method", "hac", "--episodes", "2", "--checkpoint-every", "1", "--out", str(run)])
+    # one learner process: in-process runs leave no second process behind for a test that forks after this one
+    main("reacher", [*TINY, "--method", "hac", "--episodes", "2", "--checkpoint-every", "1", "--learn-processes", "1",
+                     "--out", str(run)])
     return run
 
 
