@@ -28,9 +28,9 @@ from hacx_torchrl.defaults import DOMAIN_DEFAULTS, MAP_RESOLUTION, PREACT_L2, TA
 from hacx_torchrl.goal_env import GoalEnv
 from hacx_torchrl.hierarchy import PRESETS, Hierarchy, preset
 from hacx_torchrl.rnd import RNDCurriculum
-from hacx_torchrl.run_config import ConfigError, RunConfig
+from hacx_torchrl.run_config import METHODS, ConfigError, RunConfig
 from hacx_torchrl.trainer import Trainer, TrainerConfig
-from hacx_torchrl.variants import CountNovelty, Returns, RouteImitation
+from hacx_torchrl.variants import CountNovelty, RandomExplore, Returns, RouteImitation
 
 __all__ = ["DOMAIN_DEFAULTS", "OneLineParser", "WALKER_DEFAULTS", "build_parser", "build_run", "check_output_file", "configs_from_args",
            "main", "open_run", "rebuild_run"]
@@ -221,11 +221,14 @@ def build_run(config: RunConfig, run_dir: str, *, progress: bool = True, device:
 
 def variants(config: RunConfig, hierarchy: Hierarchy) -> list:
     """The extensions a run's settings attach to the core (``hacx_torchrl.variants``)."""
+    options = METHODS[config.method][2] if config.method in METHODS else {}  # a named method's own
     out = []
     if config.explore_return:  # pi_e's returns where there is pi_e; without it, the goal return's graph only
-        out.append(Returns(lookahead=config.explore_return, patience=config.return_patience,
-                           shrink=config.return_shrink == "on", explore=hierarchy.config.explores,
-                           goal=config.goal_return == "on"))
+        out.append(Returns(**{"lookahead": config.explore_return, "patience": config.return_patience,
+                              "shrink": config.return_shrink == "on", "explore": hierarchy.config.explores,
+                              "goal": config.goal_return == "on", **options.get("returns", {})}))
+    if "random_explore" in options:  # after the returns: their subgoals come first
+        out.append(RandomExplore())
     if config.route_imitation:
         out.append(RouteImitation(weight=config.route_imitation, rows=config.route_rows))
     return out

@@ -48,12 +48,18 @@ REMOVED: dict[str, tuple[tuple, str]] = {
 }
 
 
-# Named methods: a preset (hacx_torchrl.hierarchy.PRESETS) plus the settings of the variants it carries
-# (docs/algorithm.md, "Variants"). "hacx-return" is the return method that reached the slow-point spiral's
-# goal on 5 of 5 seeds (docs/results.md, "The return method's ablation": each part is needed there).
-METHODS: dict[str, tuple[str, dict[str, Any]]] = {
-    "hacx-return": ("hacx", {"explore_return": 10.0, "goal_return": "on", "return_shrink": "on",
-                             "return_patience": 2500, "route_imitation": 100.0, "route_rows": "reached"}),
+# Named methods: a preset (hacx_torchrl.hierarchy.PRESETS), the settings of the variants it carries and
+# options of those variants that have no setting of their own (docs/algorithm.md, "Variants").
+# "hacx-return" is the return method that reached the slow-point spiral's goal on 5 of 5 seeds
+# (docs/results.md, "The return method's ablation"); the other two are rows of that ablation: (b) pi_e's
+# episodes do not return (the goal returns and their imitation stay), (f) after its return pi_e's
+# subgoals are random (Go-Explore's explore step).
+_RETURN_METHOD = {"explore_return": 10.0, "goal_return": "on", "return_shrink": "on", "return_patience": 2500,
+                  "route_imitation": 100.0, "route_rows": "reached"}
+METHODS: dict[str, tuple[str, dict[str, Any], dict[str, dict]]] = {
+    "hacx-return": ("hacx", _RETURN_METHOD, {}),
+    "hacx-return-no-explore-return": ("hacx", _RETURN_METHOD, {"returns": {"explore": False}}),
+    "hacx-return-random-explore": ("hacx", _RETURN_METHOD, {"random_explore": {}}),
 }
 
 
@@ -85,7 +91,8 @@ class RunConfig:
     task: str = _field(None, "domain", choices=tuple(D.DOMAIN_DEFAULTS), cli=False)
     method: str = _field("hacx", "algorithm: a preset, or a named method (a preset with its variants' settings: "
                          + "; ".join(f"{m} = {p} + " + " ".join(f"--{k.replace('_', '-')} {v}" for k, v in kw.items())
-                                     for m, (p, kw) in METHODS.items()) + ")",
+                                     + "".join(f" + {name}{opts or ''}" for name, opts in more.items())
+                                     for m, (p, kw, more) in METHODS.items()) + ")",
                          choices=(*sorted(PRESETS), *sorted(METHODS)))
     walker: str = _field("ant", "robot", choices=("ant", "point"))
     seed: int = _field(0, "seed of torch, numpy, the env and the collector", low=0, high=_SEED_MAX, cli=False)
