@@ -6,6 +6,7 @@ import hashlib
 import json
 import os
 import pickle
+import re
 import warnings
 
 import numpy as np
@@ -149,3 +150,107 @@ def test_a_crafted_state_file_with_a_valid_manifest_does_not_run_code(saved_run,
     with pytest.raises(CheckpointError, match="not a plain state file"):
         make_trainer(run, "hacx").load_checkpoint()
     assert not (tmp_path / "PWNED").exists()
+
+
+# ----- a checkpoint that verifies but does not fit the run (issue 44 faults 4 and 5) -----
+def _file_entry(path) -> dict:
+    data = path.read_bytes()
+    return {"bytes": len(data), "sha256": hashlib.sha256(data).hexdigest()}
+
+
+def _edit_manifest(ckpt, edit) -> None:
+    manifest = json.loads((ckpt / MANIFEST).read_text())
+    edit(manifest)
+    (ckpt / MANIFEST).write_text(json.dumps(manifest))
+
+
+def test_the_manifest_records_what_the_checkpoint_was_made_with(saved_run):
+    settings = verify(str(saved_run / "checkpoint"))["settings"]
+    # make_trainer passes no run config (no config.json): H and the capacities still say what it was made with
+    assert settings == {"run_config": None, "horizon": [5, 5], "capacity": {"0": 5000, "1": 5000, "explore": 5000}}
+
+
+def test_a_checkpoint_made_with_another_horizon_is_refused_naming_both(saved_run, tmp_path):
+    run = _copy(saved_run, tmp_path / "run")
+    for name in ("checkpoint", "checkpoint.prev"):  # the manifest is not among its own checksummed files
+        _edit_manifest(run / name, lambda m: m["settings"].update(horizon=[10, 10]))
+    with pytest.raises(CheckpointError, match=r"H per level \[10, 10\] \(checkpoint\) against \[5, 5\]") as err:
+        make_trainer(run, "hacx").load_checkpoint()
+    assert "\n" not in str(err.value)
+
+
+def test_a_checkpoint_without_recorded_settings_still_loads(saved_run, tmp_path):
+    run = _copy(saved_run, tmp_path / "run")
+    _edit_manifest(run / "checkpoint", lambda m: m.pop("settings"))  # as written before settings were recorded
+    trainer = make_trainer(run, "hacx")
+    assert trainer.load_checkpoint() and trainer.episode == 6
+
+
+def _damage(ckpt, name, key, change) -> None:
+    """Rewrite ``buffer_<name>/<key>.npy`` as ``change(array)`` (``None``: delete it), its manifest to match."""
+    path, rel = ckpt / f"buffer_{name}" / f"{key}.npy", f"buffer_{name}/{key}.npy"
+    keys = json.loads((ckpt / MANIFEST).read_text())["buffers"][name]["keys"]
+    if change is None:
+        path.unlink()
+        del keys[key]
+    else:
+        arr = change(np.load(path).copy())
+        np.save(path, arr, allow_pickle=False)
+        keys[key] = {"dtype": str(arr.dtype), "shape": list(arr.shape)}
+
+    def edit(m):
+        m["buffers"][name]["keys"] = keys
+        m["files"].pop(rel) if change is None else m["files"].update({rel: _file_entry(path)})
+
+    _edit_manifest(ckpt, edit)
+
+
+def _set(index, value):
+    def change(a):
+        a[index] = value
+        return a
+
+    return change
+
+
+DAMAGE = {  # (buffer, key, change, a regex for what the one line must say)
+    "wrong shape": ("0", "observation", lambda a: np.concatenate([a, a[:, :1]], axis=1),
+                    r"observation.npy: float32 \[\d+, 5\]; this run's level 0's rows hold float32 \[rows, 4\]"),
+    "wrong dtype": ("1", "action", lambda a: a.astype(np.float64),
+                    r"action.npy: float64 \[\d+, 2\]; this run's level 1's rows hold float32 \[rows, 2\]"),
+    "NaN observation": ("0", "observation", _set((3, 1), np.nan), r"observation.npy: 1 values are NaN or inf "
+                        r"\(the first in row 3\); this run's level 0's rows hold finite numbers"),
+    "inf next observation": ("explore", "next.observation", _set((0, 0), np.inf), r"NaN or inf \(the first in row 0\)"),
+    "actions x 1e30": ("1", "action", lambda a: a * 1e30,
+                       r"action.npy: row \d+, .*e\+30.*, lies outside the action bounds of level 1's rows, \[-11.75"),
+    "transition type 99": ("0", "transition_type", _set(5, 99),
+                           r"transition type 99 in row 5; the types are 0 \(HINDSIGHT_ACTION\), 1 .*, 2 \(SUBGOAL_TEST\)"),
+    "level 7": ("1", "level", _set(slice(None), 7), r"level 7 in row 0; this buffer holds level 1's rows, tagged 1"),
+    "missing key": ("0", "goal", None, r"buffer_0: keys .*; this run's level 0's rows have .* \(missing \['goal'\], "
+                    r"unexpected \[\]\)"),
+}
+
+
+@pytest.mark.parametrize("fault", list(DAMAGE))
+def test_damaged_buffer_arrays_with_a_matching_manifest_are_refused_in_one_line(saved_run, tmp_path, fault):
+    """Each used to load: a RuntimeError at the first buffer write, MuJoCo's PhysicsError, or nothing at all."""
+    name, key, change, message = DAMAGE[fault]
+    run = _copy(saved_run, tmp_path / "run")
+    _damage(run / "checkpoint", name, key, change)
+    with pytest.raises(CheckpointError) as err:
+        make_trainer(run, "hacx").load_checkpoint()
+    line = str(err.value)
+    assert "\n" not in line and f"checkpoint/buffer_{name}" in line and re.search(message, line), line
+
+
+def test_non_finite_network_weights_are_refused_in_one_line(saved_run, tmp_path):
+    run = _copy(saved_run, tmp_path / "run")
+    path = run / "checkpoint" / "state.pt"
+    state = torch.load(path, weights_only=True)
+    key = next(k for k, v in state["agent"].items() if v.is_floating_point())
+    state["agent"][key][0] = float("nan")
+    torch.save(state, path)
+    _edit_manifest(run / "checkpoint", lambda m: m["files"].update({"state.pt": _file_entry(path)}))
+    with pytest.raises(CheckpointError, match=f"state.pt: the network weights {key} are not finite") as err:
+        make_trainer(run, "hacx").load_checkpoint()
+    assert "\n" not in str(err.value)
