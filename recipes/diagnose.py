@@ -48,6 +48,7 @@ from hacx_torchrl.analysis import (ExperienceGraph, actor_saturation, attempt_no
                                    explore_rows, explore_subgoals, greedy_reach, heading_by_position, hindsight_goal_stats,
                                    novelty_coverage, path_reach, q_action_spread, q_by_distance, subgoal_distance,
                                    subgoal_walls, visited_frontier, waypoint_reach)
+from hacx_torchrl.checkpoint import LogError, read_log
 from hacx_torchrl.experiment import OneLineParser, open_run
 
 if __name__ == "__main__":
@@ -129,6 +130,11 @@ if __name__ == "__main__":
     torch.set_num_threads(1)
     logging.getLogger("torchrl").setLevel(logging.WARNING)  # no INFO line per replay storage
     torch.manual_seed(0)
+    if os.path.isfile(os.path.join(args.run, "config.json")):  # else open_run says what the folder lacks
+        try:  # whole: the run's loader would take a damaged log for an empty one
+            read_log(os.path.join(args.run, "log.csv"))
+        except LogError as e:
+            p.error(f"run: {e}")
     trainer = open_run(p, args.run)  # reads only: the run may still be training
     agent = trainer.agent
     layout = getattr(getattr(trainer.env.base_env, "task", None), "layout", None)

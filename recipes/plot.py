@@ -13,6 +13,7 @@ import argparse
 import glob
 import os
 
+from hacx_torchrl.checkpoint import LogError, read_log
 from hacx_torchrl.experiment import OneLineParser, check_output_file
 from hacx_torchrl.figures import plot_learning_curves, plot_rnd_maps
 
@@ -32,6 +33,11 @@ if __name__ == "__main__":
     missing = [d for d in dirs if not os.path.isfile(os.path.join(d, "config.json"))]
     if missing:
         p.error(f"runs: {missing[0]} has log.csv but no config.json")
+    for d in dirs:
+        try:
+            read_log(os.path.join(d, "log.csv"))  # the curves' columns (and --x's) are in every log
+        except LogError as e:
+            p.error(f"runs: {e}")
     if min(args.rnd_phases) < 0 or (len(args.rnd_phases) == 1 and args.rnd_phases[0] < 1):
         p.error("--rnd-phases: a count >= 1, or phase indices >= 0")
     check_output_file(p, args.out)

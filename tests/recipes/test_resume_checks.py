@@ -1,5 +1,5 @@
-"""A resume checks the checkpoint against the run (issue 44 faults 4 and 5): each fault ends in one line and
-exit 2, with nothing written."""
+"""A resume checks the checkpoint against the run (issue 44 faults 4 and 5), and the inspection tools refuse a
+damaged log.csv: each fault ends in one line and exit 2, with nothing written."""
 
 from __future__ import annotations
 
@@ -10,7 +10,7 @@ import shutil
 import numpy as np
 import pytest
 
-from test_bad_input import _exits_2
+from test_bad_input import _exits_2, _script
 
 TINY = ["--walker", "point", "--method", "hac", "--levels", "2", "--eval-every", "2", "--test-episodes", "1",
         "--batch-size", "32", "--updates", "2", "--checkpoint-every", "1", "--no-progress"]
@@ -72,3 +72,37 @@ def _edit_manifest(ckpt, edit) -> None:
     manifest = json.loads((ckpt / "manifest.json").read_text())
     edit(manifest)
     (ckpt / "manifest.json").write_text(json.dumps(manifest))
+
+
+# ----- a damaged log.csv, read by plot.py and diagnose.py -----
+LOG_FAULTS = {  # how the log is damaged, what the one line says
+    "truncated last line": (lambda t: t[:-30], "its last line is cut short (no line end)"),
+    "binary garbage": (b"PK\x03\x04\x14\x00\x08\x08\xff\xfe\x00garbage", "is not a text file (no UTF-8 at byte 8)"),
+    "NUL bytes": (b"episode,kind\n\x00\x00\x00\n", "holds NUL bytes: a binary file"),
+    "missing columns": (lambda t: "\n".join(ln.split(",", 1)[0] for ln in t.splitlines()) + "\n",
+                        "no column kind, total_steps, success, closest_distance (its header: episode)"),
+    "empty file": (b"", "is empty (no header, no rows)"),
+    "a row of more fields than the header": (lambda t: t + "9,train" + ",1" * 20 + "\n", "has 22 fields, its header 12"),
+    "not a number": (lambda t: t.replace("\n0,eval,0,", "\n0,eval,zero,", 1), "column total_steps holds 'zero' in line 2"),
+    "unknown kind": (lambda t: t.replace("\n0,eval,", "\n0,test,", 1), "line 2 has kind 'test', not train or eval"),
+}
+
+
+@pytest.mark.parametrize("tool", ["plot.py", "diagnose.py"])
+@pytest.mark.parametrize("fault", list(LOG_FAULTS))
+def test_a_damaged_log_is_refused_in_one_line_by_the_inspection_tools(folder_digest, h10_run, tmp_path, monkeypatch,
+                                                                       capsys, tool, fault):
+    """Each used to end in a pandas or Unicode traceback, or to draw or diagnose from NaN rows."""
+    damage, message = LOG_FAULTS[fault]
+    run = tmp_path / "run"
+    shutil.copytree(h10_run, run)
+    log = run / "log.csv"
+    if isinstance(damage, bytes):
+        log.write_bytes(damage)
+    else:
+        log.write_text(damage(log.read_text()))
+    before = folder_digest(run)
+    argv = [str(run), "--out", str(tmp_path / "x.png")] if tool == "plot.py" else [str(run), "--samples", "16"]
+    line = _exits_2(lambda: _script(monkeypatch, tool, *argv), capsys)
+    assert f"{run}/log.csv" in line and message in line, line
+    assert folder_digest(run) == before and not list(tmp_path.glob("x*.png"))
