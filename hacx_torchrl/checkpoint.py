@@ -353,22 +353,20 @@ def _buffer_specs(trainer: Trainer) -> dict[str, dict]:
     """Per buffer, what its arrays must be: ``keys``, ``(trailing shape, dtype)`` per key (``None``: any
     keys, finite values), the level its rows are tagged with, its action bounds, and what it holds, in words.
 
-    The keys are what the collector stores per level (``_Store.pop_tensordict``), pi_e's judged
-    reward (``explore_reward="stored"``) and the goal returns' rows the trainer adds, plus torchrl's
-    ``index``; a buffer this module does not know (a variant's) is checked for finite values only.
+    The keys are what the collector stores per level (``_Store.pop_tensordict``) and pi_e's judged
+    reward (``explore_reward="stored"``), plus torchrl's ``index``; a variant's buffer
+    (``Extension.buffers``) is checked for finite values only.
     """
     levels, top = trainer.agent.levels, len(trainer.agent.levels) - 1
 
-    def rows(i: int, what: str, route: bool = False) -> dict:
+    def rows(i: int, what: str) -> dict:
         lvl = levels[i]
         s, g, a = (lvl.obs_dim,), (lvl.goal_dim,), (lvl.action_dim,)
         keys = {"observation": (s, _F32), "goal": (g, _F32), "action": (a, _F32), "episode": ((), _I64),
-                "index": ((), _I64)}
-        if not route:
-            keys.update({"level": ((), _I64), "transition_type": ((), _I64), "next.observation": (s, _F32),
-                         "next.goal": (g, _F32), "next.achieved_goal": (g, _F32), "next.reward": ((1,), _F32),
-                         "next.no_bootstrap": ((1,), "bool")})
-        return {"keys": keys, "level": None if route else i, "low": lvl.action_low.cpu().numpy(),
+                "index": ((), _I64), "level": ((), _I64), "transition_type": ((), _I64),
+                "next.observation": (s, _F32), "next.goal": (g, _F32), "next.achieved_goal": (g, _F32),
+                "next.reward": ((1,), _F32), "next.no_bootstrap": ((1,), "bool")}
+        return {"keys": keys, "level": i, "low": lvl.action_low.cpu().numpy(),
                 "high": lvl.action_high.cpu().numpy(), "what": what}
 
     specs = {}
@@ -380,8 +378,6 @@ def _buffer_specs(trainer: Trainer) -> dict[str, dict]:
             if trainer.config.explore_reward == "stored":  # judged as stored (Trainer.store)
                 out = trainer.rnd.out_keys[0]
                 specs[name]["keys"][".".join(out) if isinstance(out, tuple) else out] = ((1,), _F32)
-        elif name == "route":  # the goal returns' top-level proposals, for route imitation
-            specs[name] = rows(top, f"the goal returns' rows (level {top})", route=True)
         else:
             specs[name] = {"keys": None, "what": f"the {name} buffer's rows"}
     return specs

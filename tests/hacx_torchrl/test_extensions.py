@@ -22,7 +22,7 @@ CORE = ["collector", "trainer", "loss", "level", "hierarchy", "rnd", "replay", "
         "learner_process", "collector_process", "checkpoint", "csv_logger", "flat_adam", "extensions"]
 # Deviations that are variants now (hacx_torchrl/variants/): the core never names them.
 VARIANT_NAMES = ["explore_return", "return_patience", "return_shrink", "return_cell", "goal_return", "route_imitation",
-                 "route_rows", "route_buffer", "frontier", "count_novelty", "countnovelty", "imitation", "imitate"]
+                 "route_rows", "route_buffer", "route", "frontier", "count_novelty", "countnovelty", "imitation", "imitate"]
 # Settings still in the core, each with its reason (docs/algorithm.md, "The core's settings"): conditionals on
 # them may not grow. The first four wait for an input-encoding and an extra-rows extension point.
 CORE_SETTINGS = {
@@ -30,6 +30,7 @@ CORE_SETTINGS = {
     ("hierarchy", "subgoal_range"): 2, ("hierarchy", "penalty_goals"): 1, ("collector", "penalty_goals"): 1,
     ("collector", "penalty_subgoal"): 2,
     ("hierarchy", "explore_critic"): 1, ("trainer", "explore_reward"): 2,
+    ("checkpoint", "explore_reward"): 1,  # the stored-reward column a checkpoint's pi_e buffer must hold
     ("loss", "preact_l2"): 2, ("trainer", "preact_l2"): 5, ("loss", "target_margin"): 1, ("trainer", "target_margin"): 3,
 }
 
