@@ -11,6 +11,7 @@ Examples:
 
 import argparse
 import glob
+import json
 import os
 
 from hacx_torchrl.checkpoint import LogError, read_log
@@ -38,6 +39,15 @@ if __name__ == "__main__":
             read_log(os.path.join(d, "log.csv"))  # the curves' columns (and --x's) are in every log
         except LogError as e:
             p.error(f"runs: {e}")
+        # the curves read only these fields: an old run (even of a removed option) still plots
+        path = os.path.join(d, "config.json")
+        try:
+            with open(path, "rb") as f:
+                cfg = json.loads(f.read().decode("utf-8"))
+        except (OSError, ValueError) as e:  # UnicodeDecodeError and JSONDecodeError are ValueErrors
+            p.error(f"runs: {path} is not valid JSON ({type(e).__name__}: {e})")
+        if not isinstance(cfg, dict) or not all(isinstance(cfg.get(k), str) for k in ("method", "task", "walker")):
+            p.error(f"runs: {path} is not a run's config (a JSON object with method, task and walker)")
     if min(args.rnd_phases) < 0 or (len(args.rnd_phases) == 1 and args.rnd_phases[0] < 1):
         p.error("--rnd-phases: a count >= 1, or phase indices >= 0")
     check_output_file(p, args.out)

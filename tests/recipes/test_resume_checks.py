@@ -106,3 +106,21 @@ def test_a_damaged_log_is_refused_in_one_line_by_the_inspection_tools(folder_dig
     line = _exits_2(lambda: _script(monkeypatch, tool, *argv), capsys)
     assert f"{run}/log.csv" in line and message in line, line
     assert folder_digest(run) == before and not list(tmp_path.glob("x*.png"))
+
+
+@pytest.mark.parametrize("damage, message", [
+    (b"{ not json", "is not valid JSON (JSONDecodeError"),
+    (b"\xff\xfe\x00binary", "is not valid JSON (UnicodeDecodeError"),
+    (b"[1, 2]", "is not a run's config"),
+    (b'{"method": "hac"}', "is not a run's config"),
+])
+def test_a_damaged_config_is_refused_in_one_line_by_plot(folder_digest, h10_run, tmp_path, monkeypatch, capsys,
+                                                        damage, message):
+    """Each used to end in a JSONDecodeError / UnicodeDecodeError / TypeError traceback from figures.load_runs."""
+    run = tmp_path / "run"
+    shutil.copytree(h10_run, run)
+    (run / "config.json").write_bytes(damage)
+    before = folder_digest(run)
+    line = _exits_2(lambda: _script(monkeypatch, "plot.py", str(run), "--out", str(tmp_path / "x.png")), capsys)
+    assert f"{run}/config.json" in line and message in line, line
+    assert folder_digest(run) == before and not list(tmp_path.glob("x*.png"))
