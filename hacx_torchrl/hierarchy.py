@@ -15,6 +15,7 @@ from torch import nn
 from hacx_envs.goal_spec import HierarchySpec
 from hacx_torchrl import defaults as D
 from hacx_torchrl.level import Level
+from hacx_torchrl.presets import PRESETS  # plain dicts, importable without torch
 
 __all__ = ["HierarchyConfig", "Hierarchy", "PRESETS", "preset"]
 
@@ -186,14 +187,6 @@ def preset(name: str, levels: int | None = None, **overrides) -> HierarchyConfig
         base["noise"] = [round(D.HACX_NOISE_BOTTOM + D.HACX_NOISE_STEP * i, 3) for i in range(n)]
     base.update(overrides)
     return HierarchyConfig(levels=n, **base).validate()
-
-
-PRESETS: dict[str, dict] = {
-    "hac": dict(levels=D.PAPER_LEVELS, exploration="none"),
-    "hacx": dict(levels=D.PAPER_LEVELS, exploration="top", noise="growing"),
-    "rnd": dict(levels=1, exploration="top"),
-    "chac": dict(levels=D.PAPER_LEVELS, exploration="curiosity"),
-}
 
 
 class Hierarchy(TensorDictModuleBase):

@@ -13,7 +13,7 @@ import math
 from typing import Any
 
 from hacx_torchrl import defaults as D
-from hacx_torchrl.hierarchy import PRESETS
+from hacx_torchrl.presets import PRESETS  # not hierarchy: that imports torch, the command line must not
 
 __all__ = ["METHODS", "REMOVED", "ConfigError", "RunConfig"]
 
