@@ -5,7 +5,7 @@ Examples:
     python recipes/maze.py --layout my_maze.txt --method hac --seed 0 1 2 --out runs/maze/ant_hac --plot
 """
 
-from hacx_torchrl.experiment import main
+from hacx_torchrl.cli import main  # parses first; torch only once the arguments are good
 
 if __name__ == "__main__":
     main("maze")

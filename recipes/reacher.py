@@ -6,7 +6,7 @@ Examples:
     python recipes/reacher.py --out runs/reacher/ant_hacx --resume
 """
 
-from hacx_torchrl.experiment import main
+from hacx_torchrl.cli import main  # parses first; torch only once the arguments are good
 
 if __name__ == "__main__":
     main("reacher")

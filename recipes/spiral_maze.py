@@ -6,7 +6,7 @@ Examples:
     python recipes/spiral_maze.py --out runs/spiral_maze/ant_hacx --resume
 """
 
-from hacx_torchrl.experiment import main
+from hacx_torchrl.cli import main  # parses first; torch only once the arguments are good
 
 if __name__ == "__main__":
     main("spiral_maze")
