@@ -39,17 +39,7 @@ import glob
 import logging
 import os
 
-import numpy as np
-
-import torch
-
-from hacx_torchrl.analysis import (ExperienceGraph, actor_saturation, attempt_novelty, bootstrap_rows, candidate_search,
-                                   corridor_subgoals, critic_saturation, curiosity_bonus, direction_reach, experience_reach,
-                                   explore_rows, explore_subgoals, greedy_reach, heading_by_position, hindsight_goal_stats,
-                                   novelty_coverage, path_reach, q_action_spread, q_by_distance, subgoal_distance,
-                                   subgoal_walls, visited_frontier, waypoint_reach)
-from hacx_torchrl.checkpoint import LogError, read_log
-from hacx_torchrl.experiment import OneLineParser, open_run
+from hacx_torchrl.cli import OneLineParser
 
 if __name__ == "__main__":
     p = OneLineParser(description=__doc__.splitlines()[0])
@@ -127,6 +117,19 @@ if __name__ == "__main__":
         p.error(f"--subgoal-q must be finite numbers > 0, got {args.subgoal_q}")
     if args.search and min(args.search) < 1:
         p.error(f"--search must be ints >= 1, got {args.search}")
+    # torch, torchrl, the environments: once the flags are good (--help and bad flags answer at once)
+    import numpy as np
+    import torch
+
+    from hacx_torchrl.analysis import (ExperienceGraph, actor_saturation, attempt_novelty, bootstrap_rows,
+                                       candidate_search, corridor_subgoals, critic_saturation, curiosity_bonus,
+                                       direction_reach, experience_reach, explore_rows, explore_subgoals, greedy_reach,
+                                       heading_by_position, hindsight_goal_stats, novelty_coverage, path_reach,
+                                       q_action_spread, q_by_distance, subgoal_distance, subgoal_walls,
+                                       visited_frontier, waypoint_reach)
+    from hacx_torchrl.checkpoint import LogError, read_log
+    from hacx_torchrl.experiment import open_run
+
     torch.set_num_threads(1)
     logging.getLogger("torchrl").setLevel(logging.WARNING)  # no INFO line per replay storage
     torch.manual_seed(0)

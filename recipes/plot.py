@@ -14,9 +14,7 @@ import glob
 import json
 import os
 
-from hacx_torchrl.checkpoint import LogError, read_log
-from hacx_torchrl.experiment import OneLineParser, check_output_file
-from hacx_torchrl.figures import plot_learning_curves, plot_rnd_maps
+from hacx_torchrl.cli import OneLineParser, check_output_file
 
 if __name__ == "__main__":
     p = OneLineParser(description=__doc__.splitlines()[0])
@@ -26,6 +24,9 @@ if __name__ == "__main__":
     p.add_argument("--rnd-phases", type=int, nargs="+", default=[4], metavar="K",
                    help="RND maps: one number = the first K phases (default 4, as the paper's Fig. 4); several = those phase indices")
     args = p.parse_args()
+    from hacx_torchrl.checkpoint import LogError, read_log  # torch, matplotlib: not for --help
+    from hacx_torchrl.figures import plot_learning_curves, plot_rnd_maps
+
     dirs = []
     for r in args.runs:
         dirs += [r] if os.path.exists(os.path.join(r, "log.csv")) else sorted(glob.glob(os.path.join(r, "seed_*")))

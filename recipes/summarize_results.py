@@ -7,9 +7,7 @@ Example:
 import argparse
 import os
 
-from hacx_torchrl.experiment import OneLineParser
-from hacx_torchrl.figures import plot_learning_curves
-from hacx_torchrl.results import find_runs, markdown, summary_table
+from hacx_torchrl.cli import OneLineParser
 
 # HAC's logged test success (reference notes, section F), drawn on the groups that repeat its
 # configuration: entry k is the success after k x 100 training episodes unless listed.
@@ -24,6 +22,9 @@ if __name__ == "__main__":
     p.add_argument("root", help="folder of <group>/<method>/seed_<k> run folders")
     p.add_argument("--figures", required=True, help="folder for one PNG per group")
     args = p.parse_args()
+    from hacx_torchrl.figures import plot_learning_curves  # pandas, matplotlib: not for --help
+    from hacx_torchrl.results import find_runs, markdown, summary_table
+
     groups = find_runs(args.root)
     rows = summary_table(groups)
     if not rows:

@@ -6,8 +6,7 @@ Example:
 
 import argparse
 
-from hacx_torchrl.experiment import OneLineParser, check_output_file, open_run
-from hacx_torchrl.figures import render_episode
+from hacx_torchrl.cli import OneLineParser, check_output_file
 
 if __name__ == "__main__":
     p = OneLineParser(description=__doc__.splitlines()[0])
@@ -22,5 +21,8 @@ if __name__ == "__main__":
     if args.stride < 1:
         p.error(f"--stride must be >= 1, got {args.stride}")
     check_output_file(p, args.out)
+    from hacx_torchrl.experiment import open_run  # torch, the environments, matplotlib: not for --help
+    from hacx_torchrl.figures import render_episode
+
     trainer = open_run(p, args.run)
     print(render_episode(trainer.collector, args.out, size=args.size, camera=args.camera, stride=args.stride))
