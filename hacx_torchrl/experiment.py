@@ -249,6 +249,10 @@ def _csv_rows(path: str) -> int:
         return len(pd.read_csv(path))
     except (FileNotFoundError, pd.errors.EmptyDataError):
         return 0
+    except (pd.errors.ParserError, UnicodeDecodeError) as e:  # the logger would read it as holding no rows
+        kind = "not UTF-8 text" if isinstance(e, UnicodeDecodeError) else "a line of more fields than its header"
+        raise CheckpointError(f"{path} is damaged ({kind}): its rows are the run's record, so its checkpoint is not "
+                              "resumed without them; restore log.csv, or start a new run") from None
 
 
 def summary(trainer: Trainer) -> str:

@@ -124,3 +124,39 @@ def test_a_damaged_config_is_refused_in_one_line_by_plot(folder_digest, h10_run,
     line = _exits_2(lambda: _script(monkeypatch, "plot.py", str(run), "--out", str(tmp_path / "x.png")), capsys)
     assert f"{run}/config.json" in line and message in line, line
     assert folder_digest(run) == before and not list(tmp_path.glob("x*.png"))
+
+
+@pytest.mark.parametrize("damage, message", [
+    (lambda text: text.encode() + b"\xff\xfe garbage\n", "is damaged (not UTF-8 text)"),
+    (lambda text: (text + "1,train,2,3,4,5,6,7,8,9,10,11,12,13,14,15,16,17,18,19,20,21,22,23,24,25,26,27,28,29,30,"
+                   "31,32,33,34,35,36,37,38,39,40\n").encode(), "is damaged (a line of more fields than its header)"),
+])
+def test_a_resume_with_a_damaged_log_is_refused_in_one_line(folder_digest, h10_run, tmp_path, capsys, damage, message):
+    """Each used to end in a UnicodeDecodeError or pandas ParserError traceback from experiment._csv_rows."""
+    run = tmp_path / "run"
+    shutil.copytree(h10_run, run)
+    log = run / "log.csv"
+    log.write_bytes(damage(log.read_text()))
+    before = folder_digest(run)
+    line = _exits_2(_resume(run, "--horizon", "10"), capsys)
+    assert f"--resume: {run}/log.csv {message}" in line, line
+    assert folder_digest(run) == before
+
+
+def test_a_resume_after_a_cut_last_line_drops_it_and_continues(h10_run, tmp_path):
+    # a run killed while appending leaves a cut last line after the checkpoint's rows: the resume keeps the rows
+    # the checkpoint counts and goes on
+    from hacx_torchrl.experiment import main
+
+    run = tmp_path / "run"
+    shutil.copytree(h10_run, run)
+    log = run / "log.csv"
+    import pandas as pd
+
+    before = pd.read_csv(log)
+    log.write_text(log.read_text() + "2,train,99")
+    main("reacher", [*TINY, "--episodes", "3", "--out", str(run), "--resume", "--horizon", "10"])
+    after = pd.read_csv(log)
+    assert log.read_text().endswith("\n") and not (after["total_steps"] == 99).any()
+    pd.testing.assert_frame_equal(after.iloc[: len(before)][before.columns], before, check_dtype=False)
+    assert after["episode"].tolist()[len(before):] == [2, 3]  # the third training episode, then the final test
