@@ -12,6 +12,8 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import os
+import sys
+import tomllib
 from typing import Sequence
 
 from hacx_torchrl.run_config import ConfigError, RunConfig
@@ -21,6 +23,10 @@ __all__ = ["LEARN_THREADS", "OneLineParser", "build_parser", "check_output_file"
 
 LEARN_THREADS = 1  # TrainerConfig.learn_threads' default (hacx_torchrl.trainer imports torch; a test compares them)
 _EXPLORATION_FIELDS = ("noise", "random_action_prob", "pretrain", "preact_l2", "target_margin")
+# The settings --help lists (the task's own among them: --rooms, --layout); every other RunConfig field is
+# set by --set NAME=VALUE or an experiment file (--config), and listed by --help-settings. Their --flag
+# forms stay accepted, so the committed commands and the sweep grids' flags run as they did.
+EVERYDAY = ("method", "walker", "levels", "episodes", "steps", "point_speed", "rooms", "layout", "collect")
 
 
 class OneLineParser(argparse.ArgumentParser):
@@ -30,16 +36,94 @@ class OneLineParser(argparse.ArgumentParser):
         self.exit(2, f"{self.prog}: error: {message}\n")
 
 
+class RecipeParser(OneLineParser):
+    """A recipe's parser: ``--config FILE[:GRID]`` and ``--set NAME=VALUE`` become the flags they stand for.
+
+    ``--config``: a grid of an experiment file (``configs/*.toml``, the sweep's format): its ``flags``
+    come first, so flags given on the command line override them; its task must be this recipe's,
+    and its walker and (single) method apply unless ``--walker`` / ``--method`` are given.
+    ``--set name=value``: one :class:`RunConfig` field (several values comma-separated), as its
+    ``--name value`` flag would set it; a later one wins, as for flags.
+    """
+
+    def __init__(self, *args, settings: dict[str, dataclasses.Field], task: str, **kwargs) -> None:
+        super().__init__(*args, **kwargs)
+        self.settings, self.task = settings, task
+
+    def parse_known_args(self, args=None, namespace=None):
+        args = list(sys.argv[1:] if args is None else args)
+        return super().parse_known_args(self._expand(args), namespace)
+
+    def _expand(self, args: list[str]) -> list[str]:
+        out, front = [], []
+        it = iter(args)
+        for a in it:
+            name, eq, value = a.partition("=")
+            if name in ("--set", "--config"):
+                value = value if eq else next(it, None)
+                if value is None:
+                    self.error(f"{name}: expected {'NAME=VALUE' if name == '--set' else 'FILE[:GRID]'}")
+                if name == "--set":
+                    out += self._setting(value)
+                else:
+                    front += self._grid(value, given={t.partition("=")[0] for t in args})
+            else:
+                out.append(a)
+        return front + out
+
+    def _setting(self, item: str) -> list[str]:
+        name, eq, value = item.partition("=")
+        f = self.settings.get(name.strip().replace("-", "_"))
+        if not eq or f is None:
+            self.error(f"--set: {item!r} is not NAME=VALUE with NAME one of {', '.join(sorted(self.settings))}")
+        flag = "--" + f.name.replace("_", "-")
+        return [flag, *value.split(",")] if f.metadata.get("nargs") else [flag, value]
+
+    def _grid(self, spec: str, given: set[str]) -> list[str]:
+        path, _, name = spec.partition(":")
+        try:
+            with open(path, "rb") as fh:
+                grids = tomllib.load(fh)
+        except OSError as e:
+            self.error(f"--config: cannot read {path}: {e.strerror}")
+        except (tomllib.TOMLDecodeError, UnicodeDecodeError) as e:
+            self.error(f"--config: {path} is not TOML ({e})")
+        names = [k for k, v in grids.items() if isinstance(v, dict)]
+        if not name and len(names) == 1:
+            name = names[0]
+        grid = grids.get(name)
+        if not isinstance(grid, dict):
+            self.error(f"--config {path}: name a grid as FILE:GRID, one of {', '.join(names) or '(none)'}")
+        tasks, methods, flags = grid.get("tasks", []), grid.get("methods", []), grid.get("flags", [])
+        if not all(isinstance(v, str) for v in [*tasks, *methods, *flags]):
+            self.error(f"--config {path}:{name}: tasks, methods and flags are lists of strings")
+        mine = [t for t in tasks if t.partition("/")[2] == self.task]
+        if not mine:
+            self.error(f"--config {path}:{name}: its tasks {tasks} are not this recipe's ({self.task})")
+        front = list(flags)
+        if "--walker" not in given and len(mine) == 1:
+            front += ["--walker", mine[0].partition("/")[0]]
+        if "--method" not in given:
+            if len(methods) != 1:
+                self.error(f"--config {path}:{name}: choose --method among its methods {methods}")
+            front += ["--method", methods[0]]
+        return front
+
+
 def build_parser(task: str) -> argparse.ArgumentParser:
     """The recipe's flags: one per :class:`RunConfig` field (help and defaults from it), then the launch options."""
-    p = OneLineParser(
+    fields = [f for f in dataclasses.fields(RunConfig)
+              if f.metadata.get("cli") is not False and task in f.metadata.get("tasks", (task,))]
+    others = {f.name: f for f in fields if f.name not in EVERYDAY}
+    p = RecipeParser(
         prog=f"recipes/{task}.py",
         description=f"Train HACx or a baseline on the {task} domain (the paper's defaults, HAC's where it is silent).",
+        epilog="Every other setting: --set NAME=VALUE (repeatable) or an experiment file's grid (--config); "
+               "--help-settings lists them with their defaults.",
+        settings=others, task=task,
     )
-    for f in dataclasses.fields(RunConfig):
+    for f in fields:
         meta = f.metadata
-        if meta.get("cli") is False or task not in meta.get("tasks", (task,)):
-            continue
         default = meta.get("task_default", f.default)
         kw = {"default": default, "help": meta["help"] + ("" if default is None else f" (default: {default})")}
         if meta.get("required"):
@@ -50,7 +134,15 @@ def build_parser(task: str) -> argparse.ArgumentParser:
             kw["type"] = int if f.type.startswith("int") else float
         if meta.get("nargs"):
             kw["nargs"] = meta["nargs"]
+        if f.name in others:
+            kw["help"] = argparse.SUPPRESS  # set through --set / --config; the flag still works
         p.add_argument("--" + f.name.replace("_", "-"), **kw)
+    p.add_argument("--set", metavar="NAME=VALUE", action="append", default=None,
+                   help="any other setting (several values comma-separated, e.g. subgoal_range=4,40,450)")
+    p.add_argument("--config", metavar="FILE[:GRID]", default=None,
+                   help="the settings of an experiment file's grid (configs/*.toml); flags given here override them")
+    p.add_argument("--help-settings", action=_SettingsHelp, settings=others,
+                   help="list every other setting with its default, and exit")
     p.add_argument("--seed", type=int, nargs="+", default=[0], help="one or several seeds, each >= 0 (default: 0)")
     p.add_argument("--out", default=None, help="output folder (default: runs/<task>/<walker>_<method>; several seeds: "
                                               "<out>/seed_<n>)")
@@ -67,6 +159,20 @@ def build_parser(task: str) -> argparse.ArgumentParser:
                         "the GIL (default: 2 when this process may use at least 2 CPUs (its CPU affinity), --device "
                         "is cpu and --learn-threads is 1, else 1; a sweep trial gets 2 only with --cpus-per-trial 2)")
     return p
+
+
+class _SettingsHelp(argparse.Action):
+    def __init__(self, option_strings, dest, settings, **kwargs) -> None:
+        super().__init__(option_strings, dest, nargs=0, default=argparse.SUPPRESS, **kwargs)
+        self.settings = settings
+
+    def __call__(self, parser, namespace, values, option_string=None) -> None:
+        lines = []
+        for name, f in self.settings.items():
+            default = f.metadata.get("task_default", f.default)
+            lines.append(f"  {name} (default: {default}): {f.metadata['help']}")
+        print("settings for --set NAME=VALUE (or --name VALUE):\n" + "\n".join(lines))
+        parser.exit(0)
 
 
 def run_dirs(args: argparse.Namespace) -> list[str]:
