@@ -32,7 +32,7 @@ from pathlib import Path
 import torch
 
 import hacx_envs
-from hacx_torchrl import Hierarchy, preset
+from hacx_torchrl import HACLoss, Hierarchy, preset
 from hacx_torchrl.flat_adam import FlatAdam
 from hacx_torchrl.trainer import _Learner
 from update_throughput import hand_built_batch, write_csv
@@ -68,7 +68,7 @@ def update_ms(lvl, actor, critic, goal_dim: int, gamma: float, obs_dim: int, rou
     """Per round: (torch Adam, FlatAdam) CPU ms per ``update_tensors``, alternating update by update."""
     learners = []
     for cls in (torch.optim.Adam, FlatAdam):
-        learner = _Learner(actor, critic, q_bound=lvl.q_bound, gamma=gamma, lr=1e-3, clip_target=True)
+        learner = _Learner(HACLoss(actor, critic, q_bound=lvl.q_bound, gamma=gamma, clip_target=True), lr=1e-3)
         learner.actor_opt, learner.critic_opt = cls(actor.parameters(), lr=1e-3), cls(critic.parameters(), lr=1e-3)
         learners.append(learner)
     batch = hand_built_batch(obs_dim, max(goal_dim, 1), lvl.action_dim)

@@ -43,7 +43,7 @@ from torchrl.data import LazyTensorStorage, TensorDictReplayBuffer
 from torchrl.data.replay_buffers import RandomSampler
 
 import hacx_envs
-from hacx_torchrl import GoalEnv, Hierarchy, preset
+from hacx_torchrl import GoalEnv, HACLoss, Hierarchy, preset
 from hacx_torchrl.trainer import Trainer, TrainerConfig, _Learner
 
 torch.set_num_threads(1)
@@ -93,7 +93,7 @@ def update_rates(n: int, repeats: int, compile_: bool = False) -> list[dict]:
     heads.append(("pi_e (top)", top.explore_actor, top.explore_critic, 0, top))
     rows = []
     for name, actor, critic, goal_dim, lvl in heads:
-        learner = _Learner(actor, critic, q_bound=lvl.q_bound, gamma=cfg.gamma, lr=1e-3, clip_target=True)
+        learner = _Learner(HACLoss(actor, critic, q_bound=lvl.q_bound, gamma=cfg.gamma, clip_target=True), lr=1e-3)
         batch = hand_built_batch(spec.state_dim, max(goal_dim, 1), lvl.action_dim)
         if goal_dim == 0:
             del batch["goal"], batch["next", "goal"]
