@@ -9,6 +9,7 @@ from tensordict import TensorDictBase
 from tensordict.nn import TensorDictModule
 from tensordict.utils import NestedKey
 from torchrl.objectives import DDPGLoss, ValueEstimators
+from torchrl.objectives.utils import distance_loss
 from torchrl.objectives.value import TD0Estimator
 
 from hacx_torchrl import defaults as D
@@ -141,13 +142,27 @@ class HACLoss(DDPGLoss):
         """The tanh-argument penalty of a batch of pre-activations: ``mean(z ** 2)``."""
         return z.pow(2).mean()
 
+    def with_preact_penalty(self, loss: torch.Tensor, z: torch.Tensor) -> torch.Tensor:
+        """An actor loss plus ``preact_l2 * preact_penalty(z)`` (``loss`` itself without the penalty)."""
+        return loss + self.preact_l2 * self.preact_penalty(z) if self.preact_l2 else loss
+
+    # The same rules on plain tensors, for the learner's fast path (hacx_torchrl.trainer._Learner):
+    # the loss's own arithmetic, without the tensordict and functional-parameter round trips.
+    def td_target(self, reward: torch.Tensor, no_bootstrap: torch.Tensor, next_value: torch.Tensor) -> torch.Tensor:
+        """The clipped TD(0) target ``clamp(r + gamma * (1 - no_bootstrap) * Q(s', pi(s')), *target_bounds)``."""
+        return (reward + self._gamma * (~no_bootstrap) * next_value).clamp(*self.target_bounds)
+
+    def value_loss(self, pred: torch.Tensor, target: torch.Tensor) -> torch.Tensor:
+        """The critic's loss: ``loss_function`` between its predictions and the (detached) targets, averaged."""
+        return distance_loss(pred, target.expand_as(pred), loss_function=self.loss_function).mean()
+
     def loss_actor(self, tensordict: TensorDictBase) -> tuple[torch.Tensor, dict]:
         loss, metadata = super().loss_actor(tensordict)
         if self.preact_l2:  # the actor's tanh argument, with gradients (DDPGLoss keeps none)
             td = tensordict.select(*self.actor_in_keys, strict=False).detach()
             with self.actor_network_params.to_module(self.actor_network):
                 z = self.actor_network.module.preactivation(*(td.get(k) for k in self.actor_network.in_keys))
-            loss = loss + self.preact_l2 * self.preact_penalty(z)
+            loss = self.with_preact_penalty(loss, z)
         return loss, metadata
 
     def make_value_estimator(self, value_type: ValueEstimators | None = None, **hyperparams) -> HACLoss:

@@ -14,7 +14,6 @@ from typing import Any, Sequence
 import numpy as np
 import torch
 from tensordict import TensorDictBase
-from torchrl.objectives.utils import distance_loss
 from tqdm.auto import tqdm
 
 from hacx_torchrl import defaults as D
@@ -184,8 +183,9 @@ class _Learner:
 
     - :meth:`update` takes a sampled TensorDict through :class:`HACLoss`, the public TorchRL
       loss (the reference);
-    - :meth:`update_tensors` runs the same arithmetic on plain tensors, reading the same
-      keys through the modules' ``in_keys``. ``HACLoss`` re-selects, detaches and swaps
+    - :meth:`update_tensors` runs the same arithmetic on plain tensors (``HACLoss.td_target``,
+      ``value_loss``, ``with_preact_penalty``, ``extra_actor_loss``: the loss's own terms), reading
+      the same keys through the modules' ``in_keys``. ``HACLoss`` re-selects, detaches and swaps
       functional parameters into the modules on every call (2-4 ms of a ~9 ms update on a
       3x64 net at batch 1024); the Trainer's learning step uses this path. Gradients are
       taken only where each step needs them (the actor step does not compute the critic's
@@ -202,8 +202,6 @@ class _Learner:
         self.actor_keys, self.critic_keys = list(actor.in_keys), list(critic.in_keys)  # critic: [..., "action"]
         self.keys = list(dict.fromkeys([*self.critic_keys, *(("next", k) for k in self.actor_keys),
                                         ("next", "reward"), ("next", "no_bootstrap")]))
-        self._gamma = loss.gamma
-        self._low, self._high = self.loss.target_bounds
         self.extra_keys = list(loss.extra_keys)  # the rows of the loss's extra actor term (a variant's)
 
     def update(self, batch: TensorDictBase, extra: TensorDictBase | None = None) -> dict[str, float]:
@@ -239,17 +237,13 @@ class _Learner:
         with torch.no_grad():
             nxt = [b["next", k] for k in self.actor_keys]
             next_q = self._critic(*nxt, self._actor(*nxt))
-            target = (b["next", "reward"] + self._gamma * (~b["next", "no_bootstrap"]) * next_q).clamp(
-                self._low, self._high
-            )
+            target = self.loss.td_target(b["next", "reward"], b["next", "no_bootstrap"], next_q)
         pred = self._critic(*[b[k] for k in self.critic_keys])
-        loss_value = distance_loss(pred, target.expand_as(pred), loss_function=self.loss.loss_function).mean()
+        loss_value = self.loss.value_loss(pred, target)
         self._step(self.critic_opt, self._critic_params, loss_value)
         z = self._actor.preactivation(*inputs)
         action = self._actor.squash(z, inputs[0])
-        loss_actor = -self._critic(*inputs, action).mean()
-        if self.loss.preact_l2:
-            loss_actor = loss_actor + self.loss.preact_l2 * self.loss.preact_penalty(z)
+        loss_actor = self.loss.with_preact_penalty(-self._critic(*inputs, action).mean(), z)
         if extra is not None:
             loss_actor = loss_actor + self.loss.extra_actor_loss(self._actor, *extra)
         self._step(self.actor_opt, self._actor_params, loss_actor)
