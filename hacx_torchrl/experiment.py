@@ -296,6 +296,9 @@ def launch(parser: argparse.ArgumentParser, args: argparse.Namespace, configs: l
     dirs = run_dirs(args)
     on_main_thread = threading.current_thread() is threading.main_thread()  # signal handlers: the main thread's
     previous = signal.signal(signal.SIGTERM, _terminated) if on_main_thread else None
+    # Ctrl-C is a KeyboardInterrupt whatever the embedding process made of SIGINT (Ray's driver, for one,
+    # replaces the handler; a process forked from it inherits that): a run stops the same way everywhere
+    previous_int = signal.signal(signal.SIGINT, signal.default_int_handler) if on_main_thread else None
     try:
         for config, run_dir in zip(configs, dirs):
             # reads only: a folder refused for what it is gets no lock file
@@ -308,6 +311,7 @@ def launch(parser: argparse.ArgumentParser, args: argparse.Namespace, configs: l
         _release_locks()
         if on_main_thread:
             signal.signal(signal.SIGTERM, previous)
+            signal.signal(signal.SIGINT, previous_int)
     if args.plot:
         from hacx_torchrl.figures import plot_learning_curves, plot_rnd_maps
 

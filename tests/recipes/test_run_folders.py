@@ -371,3 +371,14 @@ def test_a_signal_inside_a_checkpoint_ends_in_one_line_and_the_run_resumes(refer
                            f"{out}/checkpoint (episode 2) is intact: --resume continues from it"), line
     assert _forked([*SHORT, "--out", str(out), "--resume"], err) == 0, open(err).read()
     _same_run(out, references["args"])
+
+
+def test_a_sigint_stops_a_run_whose_host_process_swallows_sigint(references, tmp_path):
+    # A host that replaced SIGINT's handler (Ray's driver does; pytest after the sweep's tests did) passed it on
+    # to the forked run, which then ignored Ctrl-C and finished (exit 0): the run installs Python's own handler.
+    previous = signal.signal(signal.SIGINT, lambda *a: None)
+    try:
+        test_a_signal_inside_a_checkpoint_ends_in_one_line_and_the_run_resumes(references, tmp_path, signal.SIGINT)
+    finally:
+        signal.signal(signal.SIGINT, previous)
+    assert signal.getsignal(signal.SIGINT) is previous
