@@ -31,7 +31,7 @@ CORE_SETTINGS = {
     ("collector", "penalty_subgoal"): 2,
     ("hierarchy", "explore_critic"): 1, ("trainer", "explore_reward"): 2,
     ("checkpoint", "explore_reward"): 1,  # the stored-reward column a checkpoint's pi_e buffer must hold
-    ("loss", "preact_l2"): 2, ("trainer", "preact_l2"): 5, ("loss", "target_margin"): 1, ("trainer", "target_margin"): 3,
+    ("loss", "preact_l2"): 3, ("trainer", "preact_l2"): 4, ("loss", "target_margin"): 1, ("trainer", "target_margin"): 3,
 }
 
 
